@@ -1,0 +1,3 @@
+from prps.cli import main
+
+raise SystemExit(main())

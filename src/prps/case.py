@@ -1,0 +1,374 @@
+"""Case files: TOML in, validated and frozen parameters out.
+
+A case is read with the standard library's ``tomllib`` and checked against :data:`SCHEMA`, the
+single list of every key with its type, unit, default, allowed range and source.
+``docs/cases.md`` is printed from it (``python -m prps.case``) and a test keeps the two in step.
+Every error is a :class:`CaseError` whose one-line message names the file, the key and the value.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Callable
+
+REQUIRED = object()
+
+
+class CaseError(ValueError):
+    """A case file that cannot be used; the message names the file, the key and the value."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One case key: kind is float, int, bool, str, vec3, inertia, table or floats."""
+
+    kind: str
+    default: Any
+    unit: str
+    doc: str
+    check: tuple[str, float] | None = None  # ("gt"|"ge"|"lt"|"le", bound)
+    choices: tuple[str, ...] = ()
+    length: int | None = None  # for "floats"
+
+
+def _k(kind: str, default: Any, unit: str, doc: str, **kw: Any) -> Key:
+    return Key(kind, default, unit, doc, **kw)
+
+
+_POS = ("gt", 0.0)
+_NONNEG = ("ge", 0.0)
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "case": {
+        "name": _k("str", "", "", "Case name (default: the file's stem)."),
+        "description": _k("str", "", "", "Free text."),
+    },
+    "environment": {
+        "gravity": _k("float", 9.80665, "m/s^2", "Gravity along -X_N (Eq. 22; Table 1).", check=_POS),
+        "launch_azimuth_deg": _k("float", 0.0, "deg",
+                                 "psi_L: azimuth of Z_N from North, towards East (Section 3.2)."),
+        "atmosphere": _k("str", "isa", "", "Density model: isa (ICAO via `ambiance`), itra "
+                         "(Indian tropical reference), constant, or table.",
+                         choices=("isa", "itra", "constant", "table")),
+        "density": _k("float", 1.225, "kg/m^3", "Density for atmosphere = constant.", check=_POS),
+        "atmosphere_table": _k("str", "", "", "CSV altitude_m,density_kg_m3 for atmosphere = table "
+                               "(relative to the case file)."),
+    },
+    "payload": {
+        "mass": _k("float", REQUIRED, "kg", "m1 (Table 1).", check=_POS),
+        "inertia": _k("inertia", REQUIRED, "kg m^2",
+                      "Inertia about O1 in B1: 3 principal values or a 3x3 matrix (Table 1)."),
+        "riser_attachment": _k("vec3", REQUIRED, "m", "r(J1/O1) in B1 (Table 1, Table 3)."),
+    },
+    "riser": {
+        "mass": _k("float", REQUIRED, "kg", "m2 (Table 1: 1e-6, Table 3: 14.594).", check=_NONNEG),
+        "unstretched_length": _k("float", REQUIRED, "m", "L0 (Table 1: 20.1).", check=_POS),
+        "stiffness": _k("float", REQUIRED, "N/m", "K of Eq. 23 (not in the paper: assumption).",
+                        check=_POS),
+        "damping": _k("float", 0.0, "N s/m", "zeta of Eq. 23 (not in the paper: assumption).",
+                      check=_NONNEG),
+        "tension_only": _k("bool", True, "", "A textile riser cannot push: T = max(0, ...) "
+                           "(NOTES.md on Eq. 23). False gives the linear law both ways."),
+    },
+    "parachute": {
+        "canopy_mass": _k("float", REQUIRED, "kg", "m_C (Table 1).", check=_POS),
+        "lines_mass": _k("float", REQUIRED, "kg", "m_L (Table 1).", check=_NONNEG),
+        "line_length": _k("float", REQUIRED, "m", "L_s, suspension-line length (Table 1).", check=_POS),
+        "confluence_to_canopy": _k("float", REQUIRED, "m",
+                                   "L_1, confluence point to the canopy mass centre (Table 1, Eq. 13).",
+                                   check=_POS),
+        "nominal_radius": _k("float", REQUIRED, "m", "R_0 (Table 1).", check=_POS),
+        "canopy_radius": _k("float", REQUIRED, "m", "r, inflated canopy radius (Table 1).", check=_POS),
+        "canopy_height": _k("float", REQUIRED, "m", "h, inflated canopy height (Table 1).", check=_POS),
+        "mass_model": _k("str", "paper", "", "paper: mass, CG and inertia from the geometry (Eqs. 13, "
+                         "14, 29-32); given: the three keys below.", choices=("paper", "given")),
+        "mass": _k("float", math.nan, "kg", "Parachute mass, for mass_model = given."),
+        "inertia": _k("floats", (math.nan,) * 3, "kg m^2", "Principal inertia about O3 in B3, for "
+                      "mass_model = given.", length=3),
+        "cg_from_confluence": _k("float", math.nan, "m", "L_cm, for mass_model = given."),
+        "aerodynamics": _k("bool", False, "", "Apply the parachute's aerodynamic force and moment."),
+        "apparent_mass": _k("bool", False, "", "Add the apparent mass and inertia (Eqs. 29, 32)."),
+        "included_mass": _k("bool", False, "", "Add the included air mass (Eqs. 13, 32)."),
+        "wake": _k("bool", False, "", "Reduce the parachute's dynamic pressure in the payload's "
+                   "wake (Eqs. 26-27)."),
+    },
+    "initial": {
+        **{f"{n}_deg": _k("float", 0.0, "deg", d) for n, d in (
+            ("theta_pay", "Payload angle about Y (first of Y-Z-X from N)."),
+            ("psi_pay", "Payload angle about Z (second)."),
+            ("phi_pay", "Payload angle about X (third)."),
+            ("theta_riser", "Riser angle about Y_B1 (J1)."),
+            ("psi_riser", "Riser angle about Z (J1)."),
+            ("theta_par", "Parachute angle about Y_B2 (J2)."),
+            ("phi_par", "Parachute angle about X (J2)."),
+            ("psi_par", "Parachute angle about Z (J2)."))},
+        "body_rates_deg_s": _k("vec3", (0.0, 0.0, 0.0), "deg/s", "(p, q, r) of B1 in B1."),
+        "riser_rates_deg_s": _k("floats", (0.0, 0.0), "deg/s", "(dtheta_riser, dpsi_riser).",
+                                length=2),
+        "parachute_rates_deg_s": _k("vec3", (0.0, 0.0, 0.0), "deg/s",
+                                    "(dtheta_par, dphi_par, dpsi_par)."),
+        "position": _k("vec3", REQUIRED, "m", "O1 in N: (altitude x0, y0, z0)."),
+        "velocity": _k("vec3", (0.0, 0.0, 0.0), "m/s", "Velocity of O1 in N."),
+        "riser_length": _k("float", math.nan, "m", "L at t = 0 (default: unstretched_length)."),
+        "riser_rate": _k("float", 0.0, "m/s", "dL/dt at t = 0."),
+    },
+    "simulation": {
+        "integrator": _k("str", "rk4", "", "rk4 (fixed step, the paper's) or a scipy solve_ivp "
+                         "method.", choices=("rk4", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")),
+        "dt": _k("float", 0.01, "s", "Step of rk4; output interval of the others.", check=_POS),
+        "t_end": _k("float", REQUIRED, "s", "Last time, if splashdown (x0 = 0) comes later.",
+                    check=_POS),
+        "rtol": _k("float", 1e-8, "", "solve_ivp relative tolerance.", check=_POS),
+        "atol": _k("float", 1e-8, "", "solve_ivp absolute tolerance.", check=_POS),
+    },
+}
+
+
+def _freeze(d: dict[str, Any]) -> MappingProxyType:
+    return MappingProxyType(dict(d))
+
+
+@dataclass(frozen=True)
+class Case:
+    """Validated, frozen case parameters: ``case.section["key"]`` in SI units (angles as given,
+    in degrees, under their ``_deg`` names). ``source`` is the file it came from."""
+
+    source: str
+    sections: MappingProxyType = field(repr=False)
+
+    def __getitem__(self, section: str) -> MappingProxyType:
+        return self.sections[section]
+
+    @property
+    def name(self) -> str:
+        return self.sections["case"]["name"]
+
+    def resolved(self) -> dict[str, dict[str, Any]]:
+        """Every key with its value, defaults filled in (plain Python types)."""
+        return {s: dict(v) for s, v in self.sections.items()}
+
+
+def _where(path: str, section: str, key: str) -> str:
+    return f"{path}: [{section}] {key}"
+
+
+def _number(x: Any, where: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise CaseError(f"{where} must be a number, got {x!r}")
+    x = float(x)
+    if not math.isfinite(x):
+        raise CaseError(f"{where} must be finite, got {x!r}")
+    return x
+
+
+_CHECKS: dict[str, Callable[[float, float], bool]] = {
+    "gt": lambda x, b: x > b, "ge": lambda x, b: x >= b, "lt": lambda x, b: x < b,
+    "le": lambda x, b: x <= b,
+}
+_CHECK_TEXT = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+
+
+def _convert(spec: Key, value: Any, where: str) -> Any:
+    kind = spec.kind
+    if kind == "str":
+        if not isinstance(value, str):
+            raise CaseError(f"{where} must be a string, got {value!r}")
+        if spec.choices and value not in spec.choices:
+            raise CaseError(f"{where} must be one of {', '.join(spec.choices)}, got {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise CaseError(f"{where} must be true or false, got {value!r}")
+        return value
+    if kind == "float":
+        x = _number(value, where)
+        if spec.check and not _CHECKS[spec.check[0]](x, spec.check[1]):
+            raise CaseError(f"{where} must be {_CHECK_TEXT[spec.check[0]]} {spec.check[1]:g}, got {value!r}")
+        return x
+    if kind in ("vec3", "floats"):
+        n = 3 if kind == "vec3" else spec.length
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise CaseError(f"{where} must be a list of {n} numbers, got {value!r}")
+        return tuple(_number(x, f"{where}[{i}]") for i, x in enumerate(value))
+    if kind == "inertia":
+        if isinstance(value, (list, tuple)) and len(value) == 3 and all(
+                isinstance(r, (list, tuple)) for r in value):
+            rows = [tuple(_number(x, f"{where}[{i}][{j}]") for j, x in enumerate(r))
+                    for i, r in enumerate(value)]
+            if any(len(r) != 3 for r in rows):
+                raise CaseError(f"{where} must be 3 numbers or a 3x3 matrix, got {value!r}")
+        elif isinstance(value, (list, tuple)) and len(value) == 3:
+            d = [_number(x, f"{where}[{i}]") for i, x in enumerate(value)]
+            rows = [tuple(d[i] if i == j else 0.0 for j in range(3)) for i in range(3)]
+        else:
+            raise CaseError(f"{where} must be 3 numbers or a 3x3 matrix, got {value!r}")
+        if any(abs(rows[i][j] - rows[j][i]) > 1e-9 * max(1.0, abs(rows[i][j])) for i in range(3)
+               for j in range(3)):
+            raise CaseError(f"{where} must be symmetric, got {value!r}")
+        if not _positive_definite(rows):
+            raise CaseError(f"{where} must be positive definite, got {value!r}")
+        return tuple(rows)
+    raise AssertionError(kind)
+
+
+def _positive_definite(a: list[tuple[float, ...]]) -> bool:
+    """Sylvester's criterion on a 3x3 symmetric matrix."""
+    d1 = a[0][0]
+    d2 = a[0][0] * a[1][1] - a[0][1] * a[1][0]
+    d3 = (a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+          - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+          + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]))
+    return d1 > 0 and d2 > 0 and d3 > 0
+
+
+def _unknown(what: str, name: str, valid: list[str]) -> str:
+    near = difflib.get_close_matches(name, valid, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    return f"unknown {what} {name!r}{hint}"
+
+
+def validate(data: dict[str, Any], source: str = "<case>") -> Case:
+    """Check a parsed case table against :data:`SCHEMA` and return the frozen :class:`Case`."""
+    sections: dict[str, MappingProxyType] = {}
+    for sec in data:
+        if sec not in SCHEMA:
+            raise CaseError(f"{source}: {_unknown('section', sec, list(SCHEMA))}")
+        if not isinstance(data[sec], dict):
+            raise CaseError(f"{source}: [{sec}] must be a table, got {data[sec]!r}")
+    for sec, keys in SCHEMA.items():
+        given = data.get(sec, {})
+        for key in given:
+            if key not in keys:
+                raise CaseError(f"{source}: [{sec}] {_unknown('key', key, list(keys))}")
+        out: dict[str, Any] = {}
+        for key, spec in keys.items():
+            where = _where(source, sec, key)
+            if key in given:
+                out[key] = _convert(spec, given[key], where)
+            elif spec.default is REQUIRED:
+                raise CaseError(f"{where} is required ({spec.doc})")
+            else:
+                out[key] = spec.default
+        sections[sec] = out
+    _cross_checks(sections, source)
+    return Case(source, _freeze({s: _freeze(v) for s, v in sections.items()}))
+
+
+def _cross_checks(s: dict[str, dict[str, Any]], source: str) -> None:
+    if not s["case"]["name"]:
+        s["case"]["name"] = Path(source).stem
+    par, ini, env = s["parachute"], s["initial"], s["environment"]
+    if par["canopy_radius"] >= par["line_length"]:
+        raise CaseError(f"{_where(source, 'parachute', 'canopy_radius')} must be < line_length "
+                        f"({par['line_length']:g}), got {par['canopy_radius']:g}")
+    if par["mass_model"] == "given":
+        for key in ("mass", "cg_from_confluence"):
+            if not par[key] > 0:
+                raise CaseError(f"{_where(source, 'parachute', key)} must be > 0 with mass_model = "
+                                f"\"given\", got {par[key]:g}")
+        if not all(i > 0 for i in par["inertia"]):
+            raise CaseError(f"{_where(source, 'parachute', 'inertia')} must be 3 values > 0 with "
+                            f"mass_model = \"given\", got {list(par['inertia'])}")
+        if par["included_mass"] or par["apparent_mass"]:
+            raise CaseError(f"{_where(source, 'parachute', 'mass_model')} = \"given\" excludes "
+                            f"included_mass and apparent_mass")
+    if math.isnan(ini["riser_length"]):
+        ini["riser_length"] = s["riser"]["unstretched_length"]
+    elif ini["riser_length"] <= 0:
+        raise CaseError(f"{_where(source, 'initial', 'riser_length')} must be > 0, got {ini['riser_length']:g}")
+    if ini["position"][0] <= 0:
+        raise CaseError(f"{_where(source, 'initial', 'position')} altitude x0 must be > 0 (above "
+                        f"ground), got {ini['position'][0]:g}")
+    if abs(ini["psi_pay_deg"]) >= 89.0:
+        raise CaseError(f"{_where(source, 'initial', 'psi_pay_deg')} must be within +-89 (Y-Z-X is "
+                        f"singular at +-90), got {ini['psi_pay_deg']:g}")
+    if abs(ini["phi_par_deg"]) >= 89.0:
+        raise CaseError(f"{_where(source, 'initial', 'phi_par_deg')} must be within +-89 (Gamma_3 is "
+                        f"singular at +-90), got {ini['phi_par_deg']:g}")
+    if env["atmosphere"] == "table" and not env["atmosphere_table"]:
+        raise CaseError(f"{_where(source, 'environment', 'atmosphere_table')} is required when "
+                        f"atmosphere = \"table\"")
+    if env["atmosphere_table"]:
+        table = Path(source).parent / env["atmosphere_table"]
+        env["atmosphere_table"] = str(table)
+
+
+def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None) -> Case:
+    """Read and validate a TOML case file.
+
+    Parameters
+    ----------
+    path : the ``.toml`` file.
+    overrides : optional ``{section: {key: value}}`` applied over the file before validation.
+
+    Raises
+    ------
+    CaseError
+        One line naming the file, the key and the offending value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise CaseError(f"{path}: cannot read case file ({e.strerror or e})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise CaseError(f"{path}: not valid TOML ({e})") from None
+    for sec, kv in (overrides or {}).items():
+        data.setdefault(sec, {}).update(kv)
+    return validate(data, str(path))
+
+
+def bare_case(g: float, m1: float, I1xx: float, I1yy: float, I1zz: float, m2: float, m3: float,
+              I3xx: float, I3yy: float, I3zz: float, rJ1_x: float, rJ1_y: float, rJ1_z: float,
+              L_cm: float, K: float, L0: float, zeta: float) -> Case:
+    """The bare system (gravity and a linear riser spring-damper, constant masses, no air) from
+    explicit parameters, as the benchmark baselines define it."""
+    return validate({
+        "case": {"name": "bare"},
+        "environment": {"gravity": g, "atmosphere": "constant"},
+        "payload": {"mass": m1, "inertia": [I1xx, I1yy, I1zz], "riser_attachment": [rJ1_x, rJ1_y, rJ1_z]},
+        "riser": {"mass": m2, "unstretched_length": L0, "stiffness": K, "damping": zeta,
+                  "tension_only": False},
+        "parachute": {"canopy_mass": m3, "lines_mass": 0.0, "line_length": 2.0 * L_cm,
+                      "confluence_to_canopy": L_cm, "nominal_radius": 1.0, "canopy_radius": 1.0,
+                      "canopy_height": 1.0, "mass_model": "given", "mass": m3,
+                      "inertia": [I3xx, I3yy, I3zz], "cg_from_confluence": L_cm},
+        "initial": {"position": [1000.0, 0.0, 0.0]},
+        "simulation": {"t_end": 1.0},
+    }, "<bare>")
+
+
+def reference_markdown() -> str:
+    """The case-file reference (docs/cases.md), printed from :data:`SCHEMA`."""
+    out = ["# Case-file reference", "",
+           "Generated from `prps.case.SCHEMA` by `python -m prps.case > docs/cases.md`; a test keeps",
+           "it in step. Units are SI; angles are in degrees only where the key ends in `_deg`.",
+           "Every value's source is given; where the paper is silent the default is an assumption",
+           "and says so. *required* keys have no default.", ""]
+    for sec, keys in SCHEMA.items():
+        out += [f"## [{sec}]", "", "| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
+        for key, spec in keys.items():
+            d = spec.default
+            if d is REQUIRED:
+                dtext = "*required*"
+            elif isinstance(d, float) and math.isnan(d):
+                dtext = "see meaning"
+            else:
+                dtext = f"`{d!r}`" if not isinstance(d, bool) else f"`{str(d).lower()}`"
+            kind = spec.kind + (f" ({'/'.join(spec.choices)})" if spec.choices else "")
+            if spec.check:
+                kind += f", {_CHECK_TEXT[spec.check[0]]} {spec.check[1]:g}"
+            out.append(f"| `{key}` | {kind} | {spec.unit} | {dtext} | {spec.doc} |")
+        out.append("")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(reference_markdown(), end="")

@@ -1,0 +1,182 @@
+"""Integrators for ``rhs(t, x)``: the paper's fixed-step RK4 and SciPy's ``solve_ivp``.
+
+Events are small frozen objects (:class:`Event`), as SciPy's: a function of (t, x) whose zero,
+crossed in ``direction``, is located and recorded; ``terminal`` ends the run there. Known
+breakpoints (phase changes at fixed times) are landed on exactly, so no step straddles one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+Rhs = Callable[[float, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Event:
+    """A state event: ``function(t, x) -> float`` crossing zero."""
+
+    name: str
+    function: Callable[[float, np.ndarray], float]
+    terminal: bool = False
+    direction: float = 0.0  # -1: only downward crossings, +1: upward, 0: both
+
+
+@dataclass
+class Solution:
+    """Integrator output: times, states, events [(name, t)], status and cost."""
+
+    t: np.ndarray
+    x: np.ndarray
+    events: list[tuple[str, float]] = field(default_factory=list)
+    status: str = "complete"  # "complete", "event" (terminal event reached) or "failed"
+    message: str = ""
+    nfev: int = 0
+    wall_time: float = 0.0
+
+
+class _Counted:
+    def __init__(self, f: Rhs) -> None:
+        self.f, self.n = f, 0
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.n += 1
+        return self.f(t, x)
+
+
+def rk4_step(f: Rhs, t: float, x: np.ndarray, h: float, k1: np.ndarray | None = None
+             ) -> np.ndarray:
+    """One classical Runge-Kutta step (the paper's integrator, Section 4)."""
+    k1 = f(t, x) if k1 is None else k1
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _crossed(g0: float, g1: float, direction: float) -> bool:
+    if direction < 0:
+        return g0 > 0 >= g1
+    if direction > 0:
+        return g0 < 0 <= g1
+    return (g0 > 0 >= g1) or (g0 < 0 <= g1)
+
+
+def _hermite(t0: float, x0: np.ndarray, f0: np.ndarray, t1: float, x1: np.ndarray,
+             f1: np.ndarray, t: float) -> np.ndarray:
+    h = t1 - t0
+    s = (t - t0) / h
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    return h00 * x0 + h10 * h * f0 + h01 * x1 + h11 * h * f1
+
+
+def rk4(f: Rhs, x0: np.ndarray, t_end: float, dt: float, events: Sequence[Event] = (),
+        breakpoints: Sequence[float] = (), t0: float = 0.0,
+        check: Callable[[float, np.ndarray], str | None] | None = None) -> Solution:
+    """Integrate with fixed-step RK4 from ``t0`` to ``t_end``.
+
+    Steps are ``dt`` except where shortened to land on a breakpoint or on ``t_end``. An event
+    crossing inside a step is located on the step's cubic Hermite interpolant and the step is
+    redone to that time. ``check(t, x)`` may return a reason to stop (a failed run).
+    """
+    start = time.perf_counter()
+    fc = _Counted(f)
+    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+    ts, xs, found = [t0], [np.array(x0, dtype=float)], []
+    t, x = t0, np.array(x0, dtype=float)
+    k = fc(t, x)
+    g = [e.function(t, x) for e in events]
+    status, message = "complete", ""
+    for stop in stops:
+        while t < stop - 1e-12 * max(1.0, abs(stop)):
+            h = min(dt, stop - t)
+            if stop - (t + h) < 1e-9 * dt:
+                h = stop - t
+            x1 = rk4_step(fc, t, x, h, k)
+            t1 = stop if h == stop - t else t + h
+            k1 = fc(t1, x1)
+            g1 = [e.function(t1, x1) for e in events]
+            hit = None
+            for i, e in enumerate(events):
+                if _crossed(g[i], g1[i], e.direction):
+                    te = brentq(lambda s, i=i: events[i].function(
+                        s, _hermite(t, x, k, t1, x1, k1, s)), t, t1, xtol=1e-12)
+                    if hit is None or te < hit[1]:
+                        hit = (i, te)
+            if hit is not None:
+                i, te = hit
+                found.append((events[i].name, te))
+                if events[i].terminal:
+                    xe = rk4_step(fc, t, x, te - t, k) if te > t else x
+                    ts.append(te)
+                    xs.append(xe)
+                    status = "event"
+                    return Solution(np.array(ts), np.array(xs), found, status, events[i].name,
+                                    fc.n, time.perf_counter() - start)
+            t, x, k, g = t1, x1, k1, g1
+            ts.append(t)
+            xs.append(x)
+            reason = check(t, x) if check else None
+            if reason:
+                return Solution(np.array(ts), np.array(xs), found, "failed", reason, fc.n,
+                                time.perf_counter() - start)
+    return Solution(np.array(ts), np.array(xs), found, status, message, fc.n,
+                    time.perf_counter() - start)
+
+
+def scipy_ivp(f: Rhs, x0: np.ndarray, t_end: float, dt: float, method: str = "DOP853",
+              rtol: float = 1e-8, atol: float = 1e-8, events: Sequence[Event] = (),
+              breakpoints: Sequence[float] = (), t0: float = 0.0,
+              check: Callable[[float, np.ndarray], str | None] | None = None) -> Solution:
+    """Integrate with ``scipy.integrate.solve_ivp``, restarted at each breakpoint.
+
+    Output every ``dt`` (and at events and breakpoints).
+    """
+    start = time.perf_counter()
+    fc = _Counted(f)
+    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+    ts, xs, found = [t0], [np.array(x0, dtype=float)], []
+    t, x = t0, np.array(x0, dtype=float)
+    ev_funcs = []
+    for e in events:
+        fn = (lambda s, y, e=e: e.function(s, y))
+        fn.terminal, fn.direction = e.terminal, e.direction  # solve_ivp's protocol
+        ev_funcs.append(fn)
+    for stop in stops:
+        grid = np.arange(t, stop, dt)[1:]
+        sol = solve_ivp(fc, (t, stop), x, method=method, rtol=rtol, atol=atol,
+                        t_eval=np.append(grid, stop) if len(grid) == 0 or grid[-1] < stop else grid,
+                        events=ev_funcs or None)
+        if sol.status == -1:
+            return Solution(np.array(ts), np.array(xs), found, "failed", sol.message, fc.n,
+                            time.perf_counter() - start)
+        hits = []
+        for i, te in enumerate(sol.t_events or []):
+            for j, tt in enumerate(te):
+                hits.append((float(tt), i, sol.y_events[i][j]))
+        hits.sort(key=lambda h: h[0])
+        for tt, i, ye in hits:
+            found.append((events[i].name, tt))
+        keep = sol.t
+        ts += list(keep)
+        xs += list(sol.y.T)
+        if sol.status == 1:
+            tt, i, ye = next(h for h in hits if events[h[1]].terminal)
+            if not ts or ts[-1] < tt:
+                ts.append(tt)
+                xs.append(ye)
+            return Solution(np.array(ts), np.array(xs), found, "event", events[i].name, fc.n,
+                            time.perf_counter() - start)
+        t, x = stop, sol.y[:, -1]
+        if check and (reason := check(t, x)):
+            return Solution(np.array(ts), np.array(xs), found, "failed", reason, fc.n,
+                            time.perf_counter() - start)
+    return Solution(np.array(ts), np.array(xs), found, "complete", "", fc.n,
+                    time.perf_counter() - start)

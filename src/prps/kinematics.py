@@ -1,0 +1,171 @@
+"""The generated kinematics kernels behind one call, for either backend.
+
+``kernel("numpy")`` or ``kernel("c")`` returns a function ``(q, u, p) -> Kinematics``. The C source
+in ``prps_generated`` is compiled on first use into a cache (``$PRPS_CACHE_DIR``, default
+``~/.cache/prps``) keyed by the source's hash; with no C compiler the runtime warns once and uses
+NumPy. Compiler errors are passed through verbatim.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import warnings
+from importlib import resources
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from prps_generated import layout
+from prps_generated.kinematics_numpy import kinematics as _numpy_kinematics
+from prps_generated.kinematics_numpy import kinematics_scalar as _scalar_kinematics
+
+N_BODIES = len(layout.BODIES)
+N_POINTS = len(layout.POINTS)
+N_Q = len(layout.Q_NAMES)
+N_P = len(layout.P_NAMES)
+
+
+class Kinematics(NamedTuple):
+    """Kernel outputs with their batch axes first (names as in the paper)."""
+
+    C_NB: np.ndarray  # (..., nb, 3, 3): N_C_Bk
+    points: np.ndarray  # (..., np, 3): O1, J1, O2, J2, O3 in N (Eq. 11)
+    omega: np.ndarray  # (..., 3nb): body rates in body frames (Eq. 7)
+    Omega: np.ndarray  # (..., 3nb, n) (Eq. 8)
+    alpha_r: np.ndarray  # (..., 3nb) (Eqs. 9-10)
+    v: np.ndarray  # (..., 3nb): mass-centre velocities in N (Eq. 15)
+    V: np.ndarray  # (..., 3nb, n) (Eq. 16)
+    a_r: np.ndarray  # (..., 3nb) (Eqs. 17-18)
+    qdot: np.ndarray  # (..., n): kinematic differential equations
+
+
+def _shaped(name: str, arr: np.ndarray, batch: tuple[int, ...]) -> np.ndarray:
+    if name == "C_NB":
+        return arr.reshape(batch + (N_BODIES, 3, 3))
+    if name == "points":
+        return arr.reshape(batch + (N_POINTS, 3))
+    rows, cols = layout.OUTPUT_LAYOUT[name][1:]
+    return arr.reshape(batch + ((rows,) if cols == 1 else (rows, cols)))
+
+
+def unpack(flat: np.ndarray) -> Kinematics:
+    """Split packed kernel output ``(..., N_OUT)`` into :class:`Kinematics` views."""
+    batch = flat.shape[:-1]
+    parts = {}
+    for name in layout.OUTPUT_NAMES:
+        off, rows, cols = layout.OUTPUT_LAYOUT[name]
+        parts[name] = _shaped(name, flat[..., off:off + rows * cols], batch)
+    return Kinematics(**parts)
+
+
+def numpy_kernel(q: np.ndarray, u: np.ndarray, p: np.ndarray) -> Kinematics:
+    """NumPy backend: broadcasts over leading axes; a single real state takes the scalar twin."""
+    if np.ndim(q) == 1 and np.ndim(u) == 1 and np.ndim(p) == 1 and not (
+            np.iscomplexobj(q) or np.iscomplexobj(u) or np.iscomplexobj(p)):
+        return unpack(np.array(_scalar_kinematics(q.tolist(), u.tolist(), p.tolist())))
+    out = _numpy_kinematics(q, u, p)
+    batch = np.shape(out[0])[:-2]
+    return Kinematics(*(_shaped(n, a, batch) for n, a in zip(layout.OUTPUT_NAMES, out, strict=True)))
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("PRPS_CACHE_DIR") or Path.home() / ".cache" / "prps"
+    return Path(base)
+
+
+def _compiler() -> str | None:
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+class CompileError(RuntimeError):
+    """The C compiler failed; the message is its output, verbatim."""
+
+
+def build_library(source: str | None = None) -> Path | None:
+    """Compile the generated C kernel into the cache (once) and return the shared library path.
+
+    Returns None when there is no C compiler. Raises :class:`CompileError` if compilation fails.
+    """
+    if source is None:
+        source = resources.files("prps_generated").joinpath("kinematics.c").read_text()
+    cc = _compiler()
+    if cc is None:
+        return None
+    flags = ["-O2", "-fPIC", "-shared", "-std=c99"]
+    key = hashlib.sha256((source + cc + " ".join(flags) + sys.platform).encode()).hexdigest()[:20]
+    lib = _cache_dir() / f"prps_kinematics_{key}.so"
+    if lib.exists():
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        src = Path(tmp) / "kinematics.c"
+        src.write_text(source)
+        out = Path(tmp) / lib.name
+        proc = subprocess.run([cc, *flags, "-o", str(out), str(src), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CompileError(proc.stderr + proc.stdout)
+        os.replace(out, lib)  # atomic: a concurrent build leaves one complete library
+    return lib
+
+
+class _CKernel:
+    """ctypes wrapper around ``prps_kinematics`` (one call per batch)."""
+
+    def __init__(self, lib_path: Path) -> None:
+        lib = ctypes.CDLL(str(lib_path))
+        f = lib.prps_kinematics
+        dp = ctypes.POINTER(ctypes.c_double)
+        f.argtypes = [ctypes.c_long, dp, dp, dp, ctypes.c_long, ctypes.c_long, ctypes.c_long, dp]
+        f.restype = None
+        if lib.prps_kinematics_nout() != layout.N_OUT:
+            raise RuntimeError(f"{lib_path}: stale kernel library (output size differs)")
+        self._f, self._lib = f, lib
+        self._dp = dp
+
+    def __call__(self, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> Kinematics:
+        batch = np.broadcast_shapes(np.shape(q)[:-1], np.shape(u)[:-1], np.shape(p)[:-1])
+        n = int(np.prod(batch)) if batch else 1
+        args = []
+        for a, width in ((q, N_Q), (u, N_Q), (p, N_P)):
+            a = np.ascontiguousarray(a, dtype=float)
+            if a.ndim == 1 or a.shape[:-1] == ():
+                args += [a, 0]  # broadcast one row to the whole batch
+            else:
+                a = np.ascontiguousarray(np.broadcast_to(a, batch + (width,))).reshape(n, width)
+                args += [a, width]
+        out = np.empty(batch + (layout.N_OUT,))
+        (qa, qs), (ua, us), (pa, ps) = args[0:2], args[2:4], args[4:6]
+        self._f(n, qa.ctypes.data_as(self._dp), ua.ctypes.data_as(self._dp),
+                pa.ctypes.data_as(self._dp), qs, us, ps, out.ctypes.data_as(self._dp))
+        return unpack(out)
+
+
+_warned_no_compiler = False
+
+
+def kernel(backend: str = "numpy") -> Callable[[np.ndarray, np.ndarray, np.ndarray], Kinematics]:
+    """The kinematics kernel of ``backend`` ("numpy" or "c")."""
+    global _warned_no_compiler
+    if backend == "numpy":
+        return numpy_kernel
+    if backend != "c":
+        raise ValueError(f"unknown backend {backend!r} (choose numpy or c)")
+    lib = build_library()
+    if lib is None:
+        if not _warned_no_compiler:
+            warnings.warn("prps: no C compiler found (set CC); using the NumPy backend instead",
+                          RuntimeWarning, stacklevel=2)
+            _warned_no_compiler = True
+        return numpy_kernel
+    return _CKernel(lib)

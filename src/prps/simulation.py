@@ -1,0 +1,79 @@
+"""Run a model over its case's [simulation] settings and collect the result."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from prps import integrate
+from prps.integrate import Event
+from prps.model import Model
+from prps.state import ALTITUDE, INDEX, X_NAMES
+
+SINGULAR_MARGIN_DEG = 0.5  # stop this close to an Euler-angle singularity
+
+#: splashdown: the payload's mass centre reaches the ground, x0 = 0 (the runs' end).
+SPLASHDOWN = Event("splashdown", lambda t, x: x[ALTITUDE], terminal=True, direction=-1.0)
+
+
+@dataclass
+class Result:
+    """A finished (or stopped) run: ``t`` (n,), ``x`` (n, 24), events [(name, t)], status."""
+
+    case_name: str
+    t: np.ndarray
+    x: np.ndarray
+    events: list[tuple[str, float]] = field(default_factory=list)
+    status: str = "complete"
+    message: str = ""
+    nfev: int = 0
+    wall_time: float = 0.0
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A state's time series by name (``result["x0"]``)."""
+        return self.x[:, INDEX[name]]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return X_NAMES
+
+
+def state_problem(t: float, x: np.ndarray) -> str | None:
+    """Why the state cannot go on (non-finite, at a singularity), or None."""
+    if not np.all(np.isfinite(x)):
+        bad = [X_NAMES[i] for i in np.flatnonzero(~np.isfinite(x))]
+        return f"non-finite state ({', '.join(bad)}) at t = {t:.6g} s"
+    lim = math.radians(90.0 - SINGULAR_MARGIN_DEG)
+    for name, what in (("psi_pay", "payload Y-Z-X sequence"), ("phi_par", "Gamma_3")):
+        if abs(x[INDEX[name]]) > lim:
+            return (f"{name} = {math.degrees(x[INDEX[name]]):.2f} deg at t = {t:.6g} s is within "
+                    f"{SINGULAR_MARGIN_DEG} deg of the {what} singularity")
+    return None
+
+
+def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = None,
+             events: tuple[Event, ...] = (SPLASHDOWN,)) -> Result:
+    """Integrate ``model`` from its initial state with the case's [simulation] settings.
+
+    Parameters
+    ----------
+    model : the model.
+    t_end : override of ``[simulation] t_end``.
+    x0 : override of the initial state.
+    events : state events; by default splashdown (x0 = 0), which ends the run.
+    """
+    sim = model.case["simulation"]
+    t_end = sim["t_end"] if t_end is None else t_end
+    x0 = model.initial_state() if x0 is None else np.asarray(x0, dtype=float)
+    breakpoints = model.breakpoints() if hasattr(model, "breakpoints") else ()
+    if sim["integrator"] == "rk4":
+        sol = integrate.rk4(model.rhs, x0, t_end, sim["dt"], events, breakpoints,
+                            check=state_problem)
+    else:
+        sol = integrate.scipy_ivp(model.rhs, x0, t_end, sim["dt"], sim["integrator"],
+                                  sim["rtol"], sim["atol"], events, breakpoints,
+                                  check=state_problem)
+    return Result(model.case.name, sol.t, sol.x, sol.events, sol.status, sol.message,
+                  sol.nfev, sol.wall_time)

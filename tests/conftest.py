@@ -1,0 +1,44 @@
+"""Shared fixtures: the symbolic derivation (build-time code, used only by tests), random states."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ROOT / "cases"
+
+
+@pytest.fixture(scope="session")
+def derivation():
+    pytest.importorskip("sympy")
+    from codegen.derive import derive
+
+    return derive()
+
+
+def random_states(n: int, seed: int, spread: float = 1.2):
+    """q, u, p: angles in +-spread rad (payload psi and parachute phi kept off +-90 deg),
+    positions O(100 m), riser 5..30 m, rates O(1), geometric parameters O(10 m)."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-spread, spread, (n, 12))
+    q[:, 1] = rng.uniform(-1.2, 1.2, n)  # psi_pay
+    q[:, 6] = rng.uniform(-1.2, 1.2, n)  # phi_par
+    q[:, 8:11] = rng.uniform(-100, 100, (n, 3))
+    q[:, 11] = rng.uniform(5, 30, n)
+    u = rng.uniform(-1, 1, (n, 12))
+    u[:, 8:11] *= 50
+    p = np.empty((n, 7))
+    p[:, 0:3] = rng.uniform(-30, 30, (n, 3))
+    p[:, 3] = rng.uniform(20, 90, n)
+    p[:, 4:7] = rng.uniform(-1, 1, (n, 3))
+    return q, u, p
+
+
+@pytest.fixture(scope="session")
+def validation_case():
+    import prps
+
+    return prps.load_case(CASES / "validation_ibrahim_engdahl.toml")

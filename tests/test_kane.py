@@ -1,0 +1,157 @@
+"""Eq. 3 assembled: the generalized mass matrix, backend agreement, and mechanics that any correct
+equations of motion must obey (free fall, conservation of energy, the mass centre's motion)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import prps
+from conftest import CASES
+from prps import kinematics
+from prps.state import INDEX, N_DOF
+
+CASE = CASES / "validation_ibrahim_engdahl.toml"
+
+
+def make_model(backend="numpy", **riser):
+    over = {"riser": riser} if riser else None
+    return prps.Model(prps.load_case(CASE, overrides=over), backend=backend)
+
+
+def random_x(n, seed):
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, 24))
+    x[:, :8] = rng.uniform(-0.8, 0.8, (n, 8))
+    x[:, 8] = rng.uniform(500, 1500, n)
+    x[:, 9:11] = rng.uniform(-50, 50, (n, 2))
+    x[:, 11] = rng.uniform(19, 22, n)
+    x[:, 12:20] = rng.uniform(-0.3, 0.3, (n, 8))
+    x[:, 20:23] = rng.uniform(-60, 60, (n, 3))
+    x[:, 23] = rng.uniform(-1, 1, n)
+    return x
+
+
+def energy(model, x):
+    """Kinetic + gravitational + spring energy (the riser spring is conservative when zeta = 0)."""
+    kin = model.kinematics(0.0, x)
+    ms = model.mass_state(0.0, x)
+    v = kin.v.reshape(x.shape[:-1] + (3, 3))
+    w = kin.omega.reshape(v.shape)
+    T = 0.5 * np.einsum("...k,...ki,...ki->...", ms.mass, v, v)
+    T = T + 0.5 * np.einsum("...ki,...kij,...kj->...", w, ms.inertia, w)
+    cg = kin.points[..., [0, 2, 4], 0]
+    Vg = model.params.g * np.einsum("...k,...k->...", ms.material_mass, cg)
+    stretch = x[..., INDEX["L_riser"]] - model.params.L0
+    if model.params.tension_only:
+        stretch = np.maximum(stretch, 0.0)
+    Vs = 0.5 * model.params.K * stretch**2
+    return T, Vg + Vs
+
+
+def test_mass_matrix_is_symmetric_positive_definite():
+    model = make_model()
+    lhs = model.kane_terms(0.0, random_x(50, 1)).lhs()
+    np.testing.assert_allclose(lhs, np.swapaxes(lhs, -1, -2), rtol=0, atol=1e-13 * np.abs(lhs).max())
+    assert np.all(np.linalg.eigvalsh(lhs) > 0)
+
+
+def test_block_matrices_have_the_papers_shapes():
+    terms = make_model().kane_terms(0.0, random_x(4, 2))
+    assert terms.Omega.shape == terms.V.shape == (4, 9, 12)
+    for m in (terms.m, terms.I, terms.m_dot, terms.I_dot):
+        assert m.shape == (4, 9, 9)
+    for v in (terms.omega, terms.v, terms.alpha_r, terms.a_r, terms.F, terms.M):
+        assert v.shape == (4, 9)
+    assert terms.lhs().shape == (4, 12, 12) and terms.rhs().shape == (4, 12)
+    # lhs of the block form equals the dense products of Eq. 3
+    dense = (np.swapaxes(terms.Omega, -1, -2) @ terms.I @ terms.Omega
+             + np.swapaxes(terms.V, -1, -2) @ terms.m @ terms.V)
+    np.testing.assert_allclose(terms.lhs(), dense, rtol=0, atol=1e-13 * np.abs(dense).max())
+
+
+def test_backends_agree_on_lhs_and_rhs():
+    if kinematics.build_library() is None:
+        pytest.skip("no C compiler")
+    x = random_x(100, 3)
+    a = make_model("numpy").kane_terms(0.0, x)
+    b = make_model("c").kane_terms(0.0, x)
+    for f in ("lhs", "rhs"):
+        A, B = getattr(a, f)(), getattr(b, f)()
+        err = np.abs(A - B).max() / np.abs(A).max()
+        assert err < 1e-12, f"{f}: backends differ by {err:.1e} (relative to the largest entry)"
+    np.testing.assert_allclose(make_model("c").rhs(0.0, x[0]), make_model("numpy").rhs(0.0, x[0]),
+                               rtol=1e-10, atol=1e-10)
+
+
+def test_batched_rhs_equals_single_state_rhs():
+    model = make_model()
+    x = random_x(5, 4)
+    batch = model.rhs(0.0, x)
+    for i in range(5):
+        np.testing.assert_allclose(batch[i], model.rhs(0.0, x[i]), rtol=1e-12, atol=1e-12)
+
+
+def test_at_rest_with_slack_free_riser_everything_falls_at_g():
+    """No support, no tension: u_dot = -g on dx0 and zero elsewhere (round-off)."""
+    model = make_model()
+    x = model.initial_state()
+    x[:8] = 0.0
+    x[12:] = 0.0
+    x[INDEX["L_riser"]] = model.params.L0
+    udot = model.rhs(0.0, x)[N_DOF:]
+    expect = np.zeros(12)
+    expect[INDEX["dx0"] - N_DOF] = -model.params.g
+    np.testing.assert_allclose(udot, expect, rtol=0, atol=1e-12)
+
+
+def test_without_the_spring_the_mass_centre_falls_at_exactly_g():
+    model = make_model()
+    model.params = dataclasses.replace(model.params, K=0.0, zeta=0.0)
+    x = random_x(20, 5)
+    terms = model.kane_terms(0.0, x)
+    udot = terms.solve()
+    a = (np.einsum("...in,...n->...i", terms.V, udot) + terms.a_r).reshape(20, 3, 3)
+    acm = np.einsum("nk,nki->ni", terms.mass, a) / terms.mass.sum(-1)[:, None]
+    np.testing.assert_allclose(acm, np.broadcast_to([-model.params.g, 0, 0], (20, 3)),
+                               rtol=0, atol=1e-9)
+
+
+def test_energy_is_conserved_without_damping():
+    """zeta = 0, m2 = 1e-6 kg: T + V constant to 1e-9 of the kinetic-energy scale over 20 s
+    (DOP853, rtol 1e-12). NOTES.md: the rod model's missing stretching energy,
+    m2 L dL |omega_perp|^2 / 12, is ~1e-15 of that here."""
+    model = make_model(damping=0.0, mass=1e-6, tension_only=False)
+    x0 = model.initial_state()
+    x0[:8] = np.radians([20, 10, -15, 8, -6, 12, 9, -7])
+    x0[12:20] = np.radians([3, -2, 4, 5, -3, 6, 4, -5])
+    x0[INDEX["dy0"]], x0[INDEX["dz0"]] = 3.0, -2.0
+    x0[INDEX["L_riser"]] = model.params.L0 + 0.05
+    x0[INDEX["dL_riser"]] = 0.1
+    sol = solve_ivp(model.rhs, (0, 20), x0, method="DOP853", rtol=1e-12, atol=1e-12,
+                    dense_output=False, t_eval=np.linspace(0, 20, 201))
+    assert sol.success, sol.message
+    T, V = energy(model, sol.y.T)
+    E = T + V
+    drift = np.abs(E - E[0]).max() / T.max()
+    assert drift < 1e-9, f"energy drift {drift:.2e} of the kinetic energy scale"
+
+
+def test_rk4_global_error_falls_sixteenfold_when_the_step_halves():
+    model = make_model(tension_only=False)
+    x0 = model.initial_state()
+    x0[:8] = np.radians([20, 5, -5, 8, -6, 12, 9, -7])
+    x0[INDEX["L_riser"]] = model.params.L0 + 0.2
+    t_end = 1.0
+    ref = solve_ivp(model.rhs, (0, t_end), x0, method="DOP853", rtol=1e-13, atol=1e-12).y[:, -1]
+    errs = []
+    for dt in (0.004, 0.002):  # omega dt <= 0.12 for the riser mode (28.6 rad/s): asymptotic regime
+        sol = prps.integrate.rk4(model.rhs, x0, t_end, dt)
+        assert sol.t[-1] == pytest.approx(t_end, abs=1e-12)
+        errs.append(np.abs(sol.x[-1] - ref).max())
+    ratio = errs[0] / errs[1]
+    print(f"rk4 error ratio {ratio:.3f}")
+    assert 14.0 < ratio < 18.0, f"error ratio {ratio:.2f} for dt 0.004 -> 0.002 (4th order: 16)"
