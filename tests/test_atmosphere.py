@@ -56,33 +56,33 @@ def write(tmp_path, text, name="atm.csv"):
 
 @pytest.fixture(scope="module")
 def ambiance():
-    """The ambiance module, or skip."""
+    """Return the ambiance module, or skip the test."""
     return pytest.importorskip("ambiance")
 
 
 @pytest.fixture(scope="module")
 def isa_model(ambiance):
-    """The cached ISA model."""
+    """Return the cached ISA model."""
     return atm.isa()
 
 
 @pytest.fixture(scope="module")
 def table_model(tmp_path_factory):
-    """A small CSV table with all four columns (exponential-ish profile)."""
+    """Return a small CSV table model with all four columns."""
     d = tmp_path_factory.mktemp("tab")
     h = [-500.0, 0.0, 1000.0, 3000.0, 6000.0, 10000.0]
     rho = [1.30, 1.225, 1.11, 0.909, 0.66, 0.41]
     T = [291.4, 288.15, 281.65, 268.65, 249.15, 223.15]
     p = [107000.0, 101325.0, 89875.0, 70108.0, 47181.0, 26436.0]
     lines = ["altitude_m,density_kg_m3,temperature_K,pressure_Pa"]
-    lines += [f"{a},{b},{c},{e}" for a, b, c, e in zip(h, rho, T, p)]
+    lines += [f"{a},{b},{c},{e}" for a, b, c, e in zip(h, rho, T, p, strict=True)]
     path = write(d, "\n".join(lines) + "\n")
     return atm.from_table(path)
 
 
 @pytest.fixture(params=["isa", "itra", "constant", "table"])
 def any_model(request, table_model):
-    """Each model kind in turn."""
+    """Return each model kind in turn."""
     kind = request.param
     if kind == "isa":
         pytest.importorskip("ambiance")
@@ -100,6 +100,7 @@ def any_model(request, table_model):
 
 
 def test_isa_sea_level_matches_icao_doc_7488(isa_model):
+    """ISA sea level equals ICAO Doc 7488/3: 288.15 K, 101 325 Pa, 1.225 kg/m^3, 340.294 m/s."""
     p = isa_model.properties(0.0)
     # ICAO Doc 7488/3, Table A sea-level values.
     assert p.temperature_K == pytest.approx(288.15, rel=1e-12)
@@ -110,6 +111,7 @@ def test_isa_sea_level_matches_icao_doc_7488(isa_model):
 
 
 def test_isa_density_at_11_km_matches_icao_table(isa_model):
+    """ISA density at 11 km geopotential equals the ICAO Doc 7488 table value 0.36392 kg/m^3."""
     # ICAO Doc 7488 tabulates by geopotential altitude: rho(11 000 m') = 0.36392 kg/m^3.
     h = float(geometric_from_geopotential(11_000.0))
     assert h == pytest.approx(11_019.07, abs=0.01)
@@ -118,6 +120,7 @@ def test_isa_density_at_11_km_matches_icao_table(isa_model):
 
 
 def test_isa_interpolation_error_vs_ambiance(isa_model, ambiance):
+    """The ISA table matches ambiance to < 1e-10 at random altitudes, nodes and layer sides."""
     lo, hi = isa_model.valid_range
     rng = np.random.default_rng(7488)
     h_rand = rng.uniform(lo, hi, 20_000)
@@ -144,6 +147,7 @@ def test_isa_interpolation_error_vs_ambiance(isa_model, ambiance):
 
 
 def test_isa_gradient_vs_finite_difference_of_ambiance(isa_model, ambiance):
+    """d(rho)/dh of the ISA model equals a central difference of ambiance density."""
     lo, hi = isa_model.valid_range
     rng = np.random.default_rng(1)
     h = rng.uniform(lo + 10.0, hi - 10.0, 2000)
@@ -151,12 +155,29 @@ def test_isa_gradient_vs_finite_difference_of_ambiance(isa_model, ambiance):
     step = 0.5
     # Central difference of the reference density, truncation ~ step^2 rho'''/6 ~ 1e-9 relative.
     fd = (ambiance.Atmosphere(h + step).density - ambiance.Atmosphere(h - step).density) / (2 * step)
-    rho, grad = isa_model.density_and_gradient(h)
+    _, grad = isa_model.density_and_gradient(h)
     assert np.max(np.abs(grad / fd - 1.0)) < 1e-7
     assert np.all(grad < 0.0)
 
 
+def test_isa_second_derivative_vs_ambiance(isa_model, ambiance):
+    """d2(rho)/dh2 of the ISA model equals a central second difference of ambiance density."""
+    rng = np.random.default_rng(2)
+    h = rng.uniform(-4900.0, 80_900.0, 500)
+    h = h[far_from(h, geometric_from_geopotential(ISA_LAYER_BASES_M), 25.0)]
+    d = 20.0
+    # Truncation ~ d^2 rho_hhhh/(12 rho_hh) < 1e-6; rounding ~ 4 eps rho/(d^2 rho_hh) ~ 1e-7.
+    amb = [ambiance.Atmosphere(h + k * d).density for k in (-1, 0, 1)]
+    fd2 = (amb[0] - 2.0 * amb[1] + amb[2]) / d**2
+    rho, grad, curv = isa_model.density_derivatives(h)
+    assert np.max(np.abs(curv / fd2 - 1.0)) < 1e-5
+    # In the troposphere rho_hh is ~23 % below rho_h^2/rho (ln rho is not linear in h).
+    trop = (h > 0.0) & (h < 10_000.0)
+    assert np.all(np.abs(curv[trop] / (grad[trop] ** 2 / rho[trop]) - 0.768) < 0.01)
+
+
 def test_isa_is_hydrostatic(isa_model):
+    """ISA pressure satisfies dp/dh = -rho g(h) (central difference, 1e-6 relative)."""
     lo, hi = isa_model.valid_range
     h = np.linspace(lo + 50.0, hi - 50.0, 997)
     h = h[far_from(h, geometric_from_geopotential(ISA_LAYER_BASES_M), 3.0)]
@@ -178,6 +199,7 @@ ITRA_NODES_C = (27.0, -9.0, -74.0, -5.0, -5.0, -74.0, -80.4)
 
 
 def test_itra_sea_level_density_from_ideal_gas():
+    """ITRA sea-level density equals p/(R T) with p = 1010 hPa, T = 300.15 K (about 1.172)."""
     # rho = p/(R T) with p = 1010 hPa, T = 27 deg C = 300.15 K (ITRA), R from ICAO.
     expected = 101_000.0 / (R_ICAO * 300.15)
     p = atm.itra().properties(0.0)
@@ -190,6 +212,7 @@ def test_itra_sea_level_density_from_ideal_gas():
 
 
 def test_itra_temperature_nodes():
+    """ITRA temperatures equal the paper's nodes; 84.69 km geopotential is about 86 km geometric."""
     model = atm.itra()
     H = np.array(ITRA_NODES_KM) * 1000.0
     h = geometric_from_geopotential(H, ITRA_K)
@@ -201,6 +224,7 @@ def test_itra_temperature_nodes():
 
 
 def test_itra_is_hydrostatic():
+    """ITRA pressure satisfies dp/dh = -rho g(h), g(h) = 9.78852 (r/(r+h))^2, to 1e-6."""
     model = atm.itra()
     lo, hi = model.valid_range
     h = np.linspace(lo + 50.0, hi - 50.0, 1201)
@@ -215,6 +239,7 @@ def test_itra_is_hydrostatic():
 
 
 def test_itra_ideal_gas_and_density_ratio_to_isa(isa_model):
+    """ITRA obeys p = rho R T and is less dense than ISA near the ground."""
     model = atm.itra()
     h = np.linspace(0.0, 80_000.0, 161)
     p = model.properties(h)
@@ -233,12 +258,15 @@ def test_itra_ideal_gas_and_density_ratio_to_isa(isa_model):
 
 @pytest.mark.parametrize("shape", [(), (5,), (2, 3)])
 def test_broadcasting_over_shapes(any_model, shape):
+    """Array input of shape (), (5,) and (2, 3) gives float arrays of the same shape."""
     rng = np.random.default_rng(3)
     h = np.asarray(rng.uniform(-1000.0, 40_000.0, size=shape))
     rho = any_model.density(h)
     assert isinstance(rho, np.ndarray) and rho.shape == shape and rho.dtype == float
     r2, g2 = any_model.density_and_gradient(h)
     assert r2.shape == shape and g2.shape == shape
+    for v in any_model.density_derivatives(h):
+        assert isinstance(v, np.ndarray) and v.shape == shape
     props = any_model.properties(h)
     for v in props:
         assert v is not None and np.shape(v) == shape
@@ -248,6 +276,7 @@ def test_broadcasting_over_shapes(any_model, shape):
 
 
 def test_scalar_fast_path_returns_floats_matching_array_path(any_model):
+    """Python-float input gives Python floats equal to the array path, in and out of range."""
     lo, hi = any_model.valid_range
     lo, hi = max(lo, -8000.0), min(hi, 90_000.0)
     span = hi - lo
@@ -262,6 +291,9 @@ def test_scalar_fast_path_returns_floats_matching_array_path(any_model):
             r, g = any_model.density_and_gradient(h)
             assert type(r) is float and type(g) is float
             assert g == pytest.approx(arr_grad[j], rel=1e-12, abs=1e-18)
+            derivs = any_model.density_derivatives(h)
+            assert all(type(v) is float for v in derivs)
+            assert derivs[1] == pytest.approx(arr_grad[j], rel=1e-12, abs=1e-18)
             props = any_model.properties(h)
             for k, v in enumerate(props):
                 assert type(v) is float
@@ -270,6 +302,7 @@ def test_scalar_fast_path_returns_floats_matching_array_path(any_model):
 
 
 def test_gradient_matches_finite_difference_of_own_density(any_model):
+    """d(rho)/dh equals a central difference of density, including the extrapolated region."""
     lo, hi = any_model.valid_range
     lo, hi = max(lo, -8000.0), min(hi, 90_000.0)
     rng = np.random.default_rng(11)
@@ -280,7 +313,7 @@ def test_gradient_matches_finite_difference_of_own_density(any_model):
     elif any_model.name == "itra":
         kinks = geometric_from_geopotential(np.array(ITRA_NODES_KM) * 1000.0, ITRA_K)
     else:
-        kinks = geometric_from_geopotential(ISA_LAYER_BASES_M + (-5000.0, 80_000.0))
+        kinks = geometric_from_geopotential((*ISA_LAYER_BASES_M, -5000.0, 80_000.0))
     h = h[far_from(h, kinks, 1.0)]
     step = 1e-2
     fd = (any_model.density(h + step) - any_model.density(h - step)) / (2 * step)
@@ -288,26 +321,55 @@ def test_gradient_matches_finite_difference_of_own_density(any_model):
     np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-12 * np.max(np.abs(fd)) + 1e-15)
 
 
+def test_second_derivative_matches_finite_difference_of_own_gradient(any_model):
+    """d2(rho)/dh2 equals a central difference of d(rho)/dh, also where extrapolated."""
+    lo, hi = any_model.valid_range
+    lo, hi = max(lo, -8000.0), min(hi, 90_000.0)
+    rng = np.random.default_rng(12)
+    h = rng.uniform(lo - 2000.0, hi + 2000.0, 400)
+    if isinstance(any_model, atm.TableAtmosphere):
+        kinks = any_model.altitude_m
+    elif any_model.name == "itra":
+        kinks = geometric_from_geopotential(np.array(ITRA_NODES_KM) * 1000.0, ITRA_K)
+    else:
+        kinks = geometric_from_geopotential((*ISA_LAYER_BASES_M, -5000.0, 80_000.0))
+    h = h[far_from(h, kinks, 1.0)]
+    step = 1e-2
+    grad_at = any_model.density_and_gradient
+    fd = (grad_at(h + step)[1] - grad_at(h - step)[1]) / (2 * step)
+    rho, grad, curv = any_model.density_derivatives(h)
+    np.testing.assert_allclose(rho, any_model.density(h), rtol=1e-14)
+    np.testing.assert_allclose(grad, grad_at(h)[1], rtol=1e-14)
+    # The Hermite curvature jumps by O(dH^2) at the 10 m nodes: compare to 1e-4.
+    np.testing.assert_allclose(curv, fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)) + 1e-20)
+
+
 def test_nan_altitude_gives_nan_without_warnings(any_model):
+    """A NaN altitude gives NaN outputs and no numpy warning."""
     h = np.array([np.nan, 1000.0])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         rho, grad = any_model.density_and_gradient(h)
         props = any_model.properties(h)
+        derivs = any_model.density_derivatives(h)
         scalar = any_model.density(math.nan)
+        scalar_derivs = any_model.density_derivatives(math.nan)
     if isinstance(any_model, atm.ConstantAtmosphere):
         return  # constant density ignores altitude by design
     assert np.isnan(rho[0]) and np.isnan(grad[0]) and np.isfinite(rho[1])
     assert np.isnan(props.temperature_K[0]) and np.isnan(props.pressure_Pa[0])
-    assert math.isnan(scalar)
+    assert math.isnan(scalar) and all(math.isnan(v) for v in scalar_derivs)
+    assert all(np.isnan(v[0]) and np.isfinite(v[1]) for v in derivs)
 
 
 def test_models_are_frozen(any_model):
+    """Models are frozen dataclasses."""
     with pytest.raises(dataclasses.FrozenInstanceError):
         any_model.name = "x"  # type: ignore[misc]
 
 
 def test_grid_extrapolation_is_c1_and_exponential():
+    """Beyond the grid, ln(rho) is linear in H, C1 at the ends, and p = rho R T holds."""
     model = atm.itra()
     lo, hi = model.valid_range
     eps = 1e-6
@@ -317,7 +379,10 @@ def test_grid_extrapolation_is_c1_and_exponential():
         assert r_out == pytest.approx(r_in, rel=1e-9)
         assert g_out == pytest.approx(g_in, rel=1e-6)
         # Beyond the end, ln(rho) is linear in geopotential altitude H.
-        H = [model.gravity_ratio * R_EARTH_ICAO * x / (R_EARTH_ICAO + x) for x in (end + out * 1000.0, end + out * 2000.0, end + out * 3000.0)]
+        H = [
+            model.gravity_ratio * R_EARTH_ICAO * x / (R_EARTH_ICAO + x)
+            for x in (end + out * 1000.0, end + out * 2000.0, end + out * 3000.0)
+        ]
         lr = [math.log(model.density(end + out * d)) for d in (1000.0, 2000.0, 3000.0)]
         assert (lr[2] - lr[1]) / (H[2] - H[1]) == pytest.approx((lr[1] - lr[0]) / (H[1] - H[0]), rel=1e-9)
         p = model.properties(end + out * 2000.0)
@@ -331,6 +396,7 @@ def test_grid_extrapolation_is_c1_and_exponential():
 
 
 def test_constant_model():
+    """Constant density has zero gradient, ISA sea-level temperature and ideal-gas pressure."""
     model = atm.constant(0.9)
     assert model.density(12_345.0) == 0.9
     assert model.density_and_gradient(500.0) == (0.9, 0.0)
@@ -345,6 +411,7 @@ def test_constant_model():
 
 
 def test_factory_kinds(tmp_path, table_model):
+    """make_atmosphere builds every kind and rejects unknown kinds and stray arguments."""
     assert isinstance(atm.make_atmosphere("itra"), atm.GridAtmosphere)
     assert atm.make_atmosphere("itra") is atm.make_atmosphere("ITRA")
     c = atm.make_atmosphere("constant", density=1.0)
@@ -364,17 +431,20 @@ def test_factory_kinds(tmp_path, table_model):
 
 
 def test_factory_isa_is_cached(ambiance):
+    """make_atmosphere("isa") returns the cached ISA instance."""
     assert atm.make_atmosphere("isa") is atm.isa()
     assert atm.isa().name == "isa"
 
 
 def test_isa_without_ambiance_raises_clear_import_error(monkeypatch):
+    """Building ISA without ambiance raises ImportError telling to pip install ambiance."""
     monkeypatch.setitem(sys.modules, "ambiance", None)  # makes "import ambiance" fail
     with pytest.raises(ImportError, match="pip install ambiance"):
         atm._build_isa()
 
 
 def test_module_imports_without_ambiance():
+    """Importing prps.atmosphere neither needs nor imports ambiance; ITRA works without it."""
     code = (
         "import sys; sys.modules['ambiance'] = None\n"
         "import prps.atmosphere as a\n"
@@ -391,14 +461,18 @@ def test_module_imports_without_ambiance():
     assert res.returncode == 0, res.stderr
     res = subprocess.run(
         [sys.executable, "-c", "import sys, prps.atmosphere; print('ambiance' in sys.modules)"],
-        env=env, capture_output=True, text=True, timeout=120,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "False"
 
 
 def test_hydrostatic_builder_validation():
-    with pytest.raises(ValueError, match="not on the 10.0 m grid"):
+    """hydrostatic() rejects misaligned, non-increasing, sea-level-less and non-positive input."""
+    with pytest.raises(ValueError, match=r"not on the 10\.0 m grid"):
         atm.hydrostatic("x", [0.0, 1005.0, 2000.0], [288.0, 280.0, 270.0], sea_level_pressure_Pa=1e5)
     with pytest.raises(ValueError, match="strictly increasing"):
         atm.hydrostatic("x", [0.0, 0.0], [288.0, 280.0], sea_level_pressure_Pa=1e5)
@@ -409,6 +483,7 @@ def test_hydrostatic_builder_validation():
 
 
 def test_hydrostatic_isothermal_layer_is_exponential():
+    """An isothermal layer gives p = p0 exp(-g0 H/(R T)) exactly."""
     # Isothermal: p = p0 exp(-g0 H/(R T)) exactly (hypsometric equation).
     model = atm.hydrostatic("iso", [0.0, 20_000.0], [250.0, 250.0], sea_level_pressure_Pa=1e5)
     h = 7_000.0
@@ -423,7 +498,12 @@ def test_hydrostatic_isothermal_layer_is_exponential():
 
 
 def test_table_round_trip_and_log_linear_interpolation(tmp_path):
-    rows = [(0.0, 1.2, 288.0, 99_000.0), (1000.0, 1.1, 282.0, 88_000.0), (3000.0, 0.9, 270.0, 69_000.0)]
+    """A CSV table returns its rows, interpolates log-linearly and extrapolates exponentially."""
+    rows = [
+        (0.0, 1.2, 288.0, 99_000.0),
+        (1000.0, 1.1, 282.0, 88_000.0),
+        (3000.0, 0.9, 270.0, 69_000.0),
+    ]
     text = "# comment line\naltitude_m,density_kg_m3,temperature_K,pressure_Pa\n"
     text += "".join(f"{a}, {b}, {c}, {d}\n" for a, b, c, d in rows) + "\n"
     model = atm.from_table(write(tmp_path, text))
@@ -450,25 +530,40 @@ def test_table_round_trip_and_log_linear_interpolation(tmp_path):
 
 
 def test_table_density_only_and_derived_columns(tmp_path):
+    """Missing temperature or pressure is derived by p = rho R T; with neither they are None."""
     only = atm.from_table(write(tmp_path, "altitude_m,density_kg_m3\n0,1.2\n100,1.19\n", "a.csv"))
     p = only.properties(50.0)
     assert p.temperature_K is None and p.pressure_Pa is None and p.speed_of_sound_m_s is None
     assert p.density_kg_m3 == pytest.approx(math.sqrt(1.2 * 1.19), rel=1e-14)
     assert only.properties(np.zeros(3)).temperature_K is None
-    with_T = atm.from_table(write(tmp_path, "altitude_m,density_kg_m3,temperature_K\n0,1.2,288\n100,1.19,287\n", "b.csv"))
+    with_T = atm.from_table(
+        write(tmp_path, "altitude_m,density_kg_m3,temperature_K\n0,1.2,288\n100,1.19,287\n", "b.csv")
+    )
     q = with_T.properties(0.0)
     # Ideal-gas law p = rho R T.
     assert q.pressure_Pa == pytest.approx(1.2 * R_ICAO * 288.0, rel=1e-14)
-    with_p = atm.from_table(write(tmp_path, "altitude_m,density_kg_m3,pressure_Pa\n0,1.2,1e5\n100,1.19,98800\n", "c.csv"))
+    with_p = atm.from_table(
+        write(tmp_path, "altitude_m,density_kg_m3,pressure_Pa\n0,1.2,1e5\n100,1.19,98800\n", "c.csv")
+    )
     # Ideal-gas law T = p/(rho R).
     assert with_p.properties(0.0).temperature_K == pytest.approx(1e5 / (1.2 * R_ICAO), rel=1e-14)
 
 
 def test_table_from_isa_reproduces_isa_between_fine_rows(tmp_path, isa_model):
+    """A 100 m ISA table interpolates ISA to the log-linear error bound."""
     h = np.arange(0.0, 11_000.0, 100.0)
     P = isa_model.properties(h)
     lines = ["altitude_m,density_kg_m3,temperature_K,pressure_Pa"]
-    lines += [f"{a!r},{b!r},{c!r},{d!r}" for a, b, c, d in zip(h.tolist(), P.density_kg_m3.tolist(), P.temperature_K.tolist(), P.pressure_Pa.tolist())]
+    lines += [
+        f"{a!r},{b!r},{c!r},{d!r}"
+        for a, b, c, d in zip(
+            h.tolist(),
+            P.density_kg_m3.tolist(),
+            P.temperature_K.tolist(),
+            P.pressure_Pa.tolist(),
+            strict=True,
+        )
+    ]
     model = atm.from_table(write(tmp_path, "\n".join(lines)))
     hm = h[:-1] + 50.0
     # Log-linear error ~ dh^2/8 |d2 ln rho/dh2| ~ 1e4/8 * 3e-9 < 1e-5.
@@ -481,10 +576,19 @@ def _errors():
     return [
         ("", "no header, expected 'altitude_m,density_kg_m3'"),
         ("# only a comment\n\n", "no header"),
-        ("alt,rho\n0,1\n1,1\n", "row 1: header must start with 'altitude_m,density_kg_m3', got 'alt,rho'"),
+        (
+            "alt,rho\n0,1\n1,1\n",
+            "row 1: header must start with 'altitude_m,density_kg_m3', got 'alt,rho'",
+        ),
         ("density_kg_m3,altitude_m\n1,0\n1,1\n", "row 1: header must start with"),
-        ("altitude_m,density_kg_m3,humidity\n0,1,1\n1,1,1\n", "row 1: column 3: unknown column 'humidity'"),
-        ("altitude_m,density_kg_m3,pressure_Pa,pressure_Pa\n0,1,1,1\n1,1,1,1\n", "row 1: column 4: duplicate column 'pressure_Pa'"),
+        (
+            "altitude_m,density_kg_m3,humidity\n0,1,1\n1,1,1\n",
+            "row 1: column 3: unknown column 'humidity'",
+        ),
+        (
+            "altitude_m,density_kg_m3,pressure_Pa,pressure_Pa\n0,1,1,1\n1,1,1,1\n",
+            "row 1: column 4: duplicate column 'pressure_Pa'",
+        ),
         (H + "0,1.2\n100,1.1,7\n", "row 3: expected 2 values (altitude_m,density_kg_m3), got 3"),
         (H + "0,1.2\n100\n", "row 3: expected 2 values"),
         (H + "0,1.2\n100,abc\n", "row 3: density_kg_m3 must be a number, got 'abc'"),
@@ -493,10 +597,22 @@ def _errors():
         (H + "0,1.2\n100,1.1\n200,-1.2\n", "row 4: density_kg_m3 must be > 0, got -1.2"),
         (H + "0,1.2\n100,0\n", "row 3: density_kg_m3 must be > 0, got 0"),
         (H + "0,inf\n100,1\n", "row 2: density_kg_m3 must be finite, got inf"),
-        ("altitude_m,density_kg_m3,temperature_K\n0,1.2,288\n100,1.1,-3\n", "row 3: temperature_K must be > 0, got -3"),
-        ("altitude_m,density_kg_m3,pressure_Pa\n0,1.2,0\n100,1.1,9e4\n", "row 2: pressure_Pa must be > 0, got 0"),
-        (H + "0,1.2\n200,1.1\n100,1.15\n", "row 4: altitude_m must be strictly increasing, got 100 after 200.0 (row 3)"),
-        (H + "0,1.2\n0,1.1\n", "row 3: altitude_m must be strictly increasing, got 0 after 0.0 (row 2)"),
+        (
+            "altitude_m,density_kg_m3,temperature_K\n0,1.2,288\n100,1.1,-3\n",
+            "row 3: temperature_K must be > 0, got -3",
+        ),
+        (
+            "altitude_m,density_kg_m3,pressure_Pa\n0,1.2,0\n100,1.1,9e4\n",
+            "row 2: pressure_Pa must be > 0, got 0",
+        ),
+        (
+            H + "0,1.2\n200,1.1\n100,1.15\n",
+            "row 4: altitude_m must be strictly increasing, got 100 after 200.0 (row 3)",
+        ),
+        (
+            H + "0,1.2\n0,1.1\n",
+            "row 3: altitude_m must be strictly increasing, got 0 after 0.0 (row 2)",
+        ),
         (H + "0,1.2\n", "need at least 2 data rows, got 1"),
         (H, "need at least 2 data rows, got 0"),
     ]
@@ -504,6 +620,7 @@ def _errors():
 
 @pytest.mark.parametrize("text,message", _errors())
 def test_table_error_messages_are_one_line_naming_file(tmp_path, text, message):
+    """Every invalid table raises a one-line ValueError naming file, row, column and value."""
     path = write(tmp_path, text)
     with pytest.raises(ValueError) as info:
         atm.from_table(path)
@@ -514,12 +631,14 @@ def test_table_error_messages_are_one_line_naming_file(tmp_path, text, message):
 
 
 def test_table_error_example_from_spec(tmp_path):
+    """The documented example message is produced verbatim."""
     path = write(tmp_path, "altitude_m,density_kg_m3\n0,1.2\n100,1.1\n200,-1.2\n")
     with pytest.raises(ValueError, match=r"^.*atm\.csv: row 4: density_kg_m3 must be > 0, got -1\.2$"):
         atm.from_table(path)
 
 
 def test_table_file_errors(tmp_path):
+    """Missing, unreadable and non-UTF-8 files raise one-line ValueErrors naming the file."""
     missing = str(tmp_path / "nope.csv")
     with pytest.raises(ValueError) as info:
         atm.from_table(missing)
@@ -535,6 +654,7 @@ def test_table_file_errors(tmp_path):
 
 
 def test_table_accepts_pathlike_and_bom(tmp_path):
+    """A pathlib.Path and a UTF-8 BOM with CRLF line ends are accepted."""
     p = tmp_path / "bom.csv"
     p.write_bytes("\ufeffaltitude_m,density_kg_m3\r\n0,1.2\r\n10,1.19\r\n".encode("utf-8"))
     model = atm.from_table(p)

@@ -17,8 +17,14 @@ from prps.state import INDEX, N_DOF
 CASE = CASES / "validation_ibrahim_engdahl.toml"
 
 
+MECHANICS_ONLY = {"payload": {"aerodynamics": False},
+                  "parachute": {"aerodynamics": False, "apparent_mass": False,
+                                "included_mass": False, "wake": False}}
+
+
 def make_model(backend="numpy", **riser):
-    over = {"riser": riser} if riser else None
+    """The validation case's bodies with gravity and the riser only (no air)."""
+    over = {**MECHANICS_ONLY, "riser": riser}
     return prps.Model(prps.load_case(CASE, overrides=over), backend=backend)
 
 
@@ -43,7 +49,8 @@ def energy(model, x):
     w = kin.omega.reshape(v.shape)
     T = 0.5 * np.einsum("...k,...ki,...ki->...", ms.mass, v, v)
     T = T + 0.5 * np.einsum("...ki,...kij,...kj->...", w, ms.inertia, w)
-    cg = kin.points[..., [0, 2, 4], 0]
+    cg = kin.points[..., [0, 2, 4], 0].copy()
+    cg[..., 2] += ms.material_offset * kin.C_NB[..., 2, 0, 0]  # the parachute's weight acts there
     Vg = model.params.g * np.einsum("...k,...k->...", ms.material_mass, cg)
     stretch = x[..., INDEX["L_riser"]] - model.params.L0
     if model.params.tension_only:

@@ -24,17 +24,18 @@ spacing ``dH = 10 m`` and evaluated by cubic Hermite interpolation of
 ``d ln rho/dH = -g0/(R T) - (dT/dH)/T``; ``T`` is linear in ``H`` inside each
 cell, so its linear interpolation is exact.  The spacing is chosen because
 
-* every layer boundary of ISA (multiples of 1 km) and of ITRA (down to the
-  84.69 km node) falls on a grid node, so no cell straddles a kink of the
-  temperature profile;
-* the Hermite error bound ``dH**4/384 * max|F''''|`` with
-  ``|F''''| <= 6 (g0/(R|beta|) + 1) beta**4 / T**4 <= 3e-17 m**-4`` (largest
-  for the -6.5 K/km layers at 200-217 K) is below ``1e-15`` relative, i.e. the
+* every layer base of ISA (multiples of 1 km) and every ITRA node (multiples
+  of 1 km and 84.69 km) falls on a grid node, so no cell straddles a kink of
+  the temperature profile;
+* the Hermite error bound ``dH**4/384 * max|F''''|``, with
+  ``|F''''| <= 6 |g0/(R beta) + 1| beta**4 / T**4 <= 3e-17 m**-4`` (largest
+  for the -6.5 K/km layers near 200 K), is below ``1e-15`` relative: the
   table reproduces its source to rounding.  Measured against ``ambiance`` at
-  20 000 random altitudes the maximum relative error is about ``4e-15`` for
-  density and pressure and ``2e-15`` for temperature and speed of sound (test
-  ``test_isa_interpolation_error_vs_ambiance`` asserts ``< 1e-10``);
-* the table is small (8 500 cells, built in about 10 ms and cached).
+  20 000 random altitudes plus every node, the maximum relative error is
+  ``8e-15`` (density), ``9e-15`` (pressure) and ``6e-16`` (temperature,
+  speed of sound); ``test_isa_interpolation_error_vs_ambiance`` asserts
+  ``< 1e-10``;
+* the table stays small: 8 500 cells, built once in about 20 ms and cached.
 
 ``ambiance`` evaluates each ICAO layer from the base pressure printed in the
 standard (6 significant figures), so its pressure and density jump by up to
@@ -42,10 +43,13 @@ standard (6 significant figures), so its pressure and density jump by up to
 reproduces these jumps (each cell uses the values of the layer it lies in)
 rather than hiding a 4e-6 deviation from the reference library.
 
-Evaluation cost (2-core CI machine, Python 3.11, numpy 2): a Python ``float``
-takes a pure-Python path (``math``, ``bisect``) of about 0.5-1.5 us per call;
-an array of 4096 altitudes takes about 60-200 us (15-50 ns per altitude).
-The ``ambiance`` call it replaces costs about 360 us for a single altitude.
+Evaluation cost, measured on the 2-core development machine (Python 3.11,
+numpy 2.4; the ranges reflect machine load).  A Python ``float`` takes a
+pure-Python path (``math``, ``bisect``): ``density`` 0.5-0.85 us,
+``density_and_gradient`` 0.7-1.1 us, ``density_derivatives`` about 1.05 us,
+``properties`` 1.4-2.3 us.  An array of 4096 altitudes takes 70-110, 75-110,
+about 120 and 135-210 us respectively (17-50 ns per altitude).  The
+``ambiance`` call this replaces costs 220-370 us for a single altitude.
 
 Outside the tabulated range
 ---------------------------
@@ -70,7 +74,7 @@ import math
 import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -80,6 +84,7 @@ __all__ = [
     "G0_M_S2",
     "GAMMA_AIR",
     "GRID_SPACING_M",
+    "ITRA_SEA_LEVEL_PRESSURE_PA",
     "ITRA_SURFACE_GRAVITY_M_S2",
     "KINDS",
     "R_AIR_J_KG_K",
@@ -218,6 +223,36 @@ class Atmosphere(ABC):
             return rho.reshape(()), grad.reshape(())
         return self._gradient_array(a)
 
+    def density_derivatives(self, h: Any) -> tuple[Any, Any, Any]:
+        """Density with its first and second altitude derivatives.
+
+        For second-order mass rates:
+        ``d2(rho)/dt2 = d2rho_dh2 * (dh/dt)**2 + drho_dh * d2h/dt2``.
+
+        Parameters
+        ----------
+        h : float or array_like
+            Geometric altitude [m].
+
+        Returns
+        -------
+        rho : float or numpy.ndarray
+            Density [kg/m^3], shaped like ``h``.
+        drho_dh : float or numpy.ndarray
+            ``d(rho)/dh`` [kg/m^4].
+        d2rho_dh2 : float or numpy.ndarray
+            ``d2(rho)/dh2`` [kg/m^5] of the interpolant: for CSV tables
+            ``rho s**2`` within a segment (log-linear), for ISA/ITRA the
+            Hermite curvature (not equal to ``drho_dh**2/rho`` there).
+        """
+        if _is_scalar(h):
+            return self._derivatives_scalar(float(h))
+        a = np.asarray(h, dtype=float)
+        if a.ndim == 0:
+            out = self._derivatives_array(a.reshape(1))
+            return tuple(v.reshape(()) for v in out)  # type: ignore[return-value]
+        return self._derivatives_array(a)
+
     def properties(self, h: Any) -> AtmosphereProperties:
         """Temperature, pressure, density and speed of sound at ``h``.
 
@@ -258,6 +293,14 @@ class Atmosphere(ABC):
         """Density and ``d(rho)/dh`` at an array of altitudes (ndim >= 1)."""
 
     @abstractmethod
+    def _derivatives_scalar(self, h: float) -> tuple[float, float, float]:
+        """Density and its first two derivatives at a Python-float altitude."""
+
+    @abstractmethod
+    def _derivatives_array(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Density and its first two derivatives at an array of altitudes (ndim >= 1)."""
+
+    @abstractmethod
     def _properties_scalar(self, h: float) -> AtmosphereProperties:
         """All properties at a Python-float altitude."""
 
@@ -295,6 +338,7 @@ class ConstantAtmosphere(Atmosphere):
     temperature_K: float = _T0_ISA_K
 
     def __post_init__(self) -> None:
+        """Validate and normalise the density and temperature to floats."""
         for key, label in (("rho", "density"), ("temperature_K", "temperature_K")):
             value = getattr(self, key)
             v = float(value)
@@ -322,6 +366,14 @@ class ConstantAtmosphere(Atmosphere):
     def _gradient_array(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Constant density, zero gradient, shaped like ``h``."""
         return np.full(h.shape, self.rho), np.zeros(h.shape)
+
+    def _derivatives_scalar(self, h: float) -> tuple[float, float, float]:
+        """Constant density, zero derivatives."""
+        return self.rho, 0.0, 0.0
+
+    def _derivatives_array(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Constant density, zero derivatives, shaped like ``h``."""
+        return np.full(h.shape, self.rho), np.zeros(h.shape), np.zeros(h.shape)
 
     def _constants(self) -> tuple[float, float, float, float]:
         """``(T, p, rho, a)`` of this model."""
@@ -502,6 +554,7 @@ class GridAtmosphere(Atmosphere):
     T_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
 
     def __post_init__(self) -> None:
+        """Freeze the tables and precompute the pure-Python scalar lookup lists."""
         n = self.rho_coef.shape[0]
         if n < 1 or self.p_coef.shape != (n, 4) or self.T_ends.shape != (n, 2):
             raise ValueError(f"{self.name}: inconsistent grid tables")
@@ -519,7 +572,11 @@ class GridAtmosphere(Atmosphere):
         # Tabulated ends [m]: geometric h = r H/(k r - H) inverts H(h).
         Hlo, Hhi = self.H0_m, self.H0_m + n * self.dH_m
         kr = self._kr
-        set_(self, "_range", (self.earth_radius_m * Hlo / (kr - Hlo), self.earth_radius_m * Hhi / (kr - Hhi)))
+        set_(
+            self,
+            "_range",
+            (self.earth_radius_m * Hlo / (kr - Hlo), self.earth_radius_m * Hhi / (kr - Hhi)),
+        )
 
     @property
     def valid_range(self) -> tuple[float, float]:
@@ -575,6 +632,43 @@ class GridAtmosphere(Atmosphere):
         # d rho/dh = rho (d ln rho/dt) (dt/dH) (dH/dh).
         return rho, rho * dF * (self._inv_dH * dHdh)
 
+    def _derivatives_scalar(self, h: float) -> tuple[float, float, float]:
+        """Density and its first two derivatives at a Python-float altitude."""
+        u, dHdh = self._u_scalar(h)
+        n = self._n
+        F, dF = _cubic_scalar(self._rho_cells, n, u)
+        if 0.0 <= u < n:
+            i = int(u)
+            _, _, c2, c3 = self._rho_cells[i]
+            # F''(t) = 2 c2 + 6 c3 t of the cubic; zero where F is continued linearly.
+            d2F = 2.0 * c2 + 6.0 * c3 * (u - i)
+        else:
+            d2F = 0.0
+        return self._chain(F, dF, d2F, h, dHdh, math.exp)
+
+    def _derivatives_array(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Density and its first two derivatives at an array of altitudes."""
+        u, dHdh = self._u_array(h)
+        uc, i, t = _cell_positions(u, self._n)
+        F, dF = _cubic_array(self.rho_coef, u, uc, i, t)
+        c = self.rho_coef.take(i, axis=0)
+        # F''(t) = 2 c2 + 6 c3 t of the cubic; zero where F is continued linearly.
+        d2F = np.where(u == uc, 2.0 * c[..., 2] + 6.0 * c[..., 3] * t, 0.0)
+        return self._chain(F, dF, d2F, h, dHdh, np.exp)
+
+    def _chain(self, F: Any, dF: Any, d2F: Any, h: Any, dHdh: Any, exp: Any) -> tuple[Any, Any, Any]:
+        """Convert ``ln rho`` and its t-derivatives to ``rho``, ``rho'``, ``rho''`` in ``h``."""
+        inv = self._inv_dH
+        rho = exp(F)
+        # First derivative of ln rho in h: F_h = F_t (dt/dH) (dH/dh).
+        Fh = dF * inv * dHdh
+        # d2H/dh2 = -2 (g_s/g0) r^2/(r + h)^3 = -2 (dH/dh)/(r + h).
+        H2 = -2.0 * dHdh / (self.earth_radius_m + h)
+        # Second derivative of ln rho in h: F_hh = F_tt (dt/dH)^2 (dH/dh)^2 + F_t (dt/dH) H''.
+        Fhh = d2F * (inv * dHdh) ** 2 + dF * inv * H2
+        # rho' = rho F_h and rho'' = rho (F_h^2 + F_hh) for rho = exp(F).
+        return rho, rho * Fh, rho * (Fh * Fh + Fhh)
+
     def _properties_scalar(self, h: float) -> AtmosphereProperties:
         """All properties at a Python-float altitude."""
         R = self.gas_constant
@@ -615,7 +709,7 @@ class GridAtmosphere(Atmosphere):
 def _import_ambiance() -> Any:
     """Import ``ambiance`` or raise an ImportError that says how to install it."""
     try:
-        import ambiance  # noqa: PLC0415 - lazy on purpose
+        import ambiance  # lazy on purpose: only the ISA model needs it
     except ImportError as exc:
         raise ImportError(
             "the ISA atmosphere model (kind 'isa') needs the 'ambiance' package: pip install ambiance"
@@ -706,7 +800,7 @@ def _build_isa(spacing_m: float = GRID_SPACING_M) -> GridAtmosphere:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def isa() -> GridAtmosphere:
     """ICAO standard atmosphere (Doc 7488/3, 1993) tabulated from ``ambiance``.
 
@@ -796,7 +890,7 @@ def hydrostatic(
     seg_beta = np.diff(Tn) / np.diff(Hn)
 
     def ln_p_rel(H: np.ndarray, k: np.ndarray, lnp_nodes: np.ndarray) -> np.ndarray:
-        """ln p relative to the first node, inside segment ``k``."""
+        """Return ln p relative to the first node, inside segment ``k``."""
         b = seg_beta[k]
         T = Tn[k] + b * (H - Hn[k])
         safe_b = np.where(b == 0.0, 1.0, b)
@@ -847,7 +941,7 @@ _ITRA_NODES_C = (57.0, 27.0, -9.0, -74.0, -5.0, -5.0, -74.0, -80.4)
 ITRA_SEA_LEVEL_PRESSURE_PA = 101_000.0
 
 
-@lru_cache(maxsize=None)
+@cache
 def itra() -> GridAtmosphere:
     """International Tropical Reference Atmosphere (ITRA), 0-84.69 km geopotential.
 
@@ -914,6 +1008,7 @@ class TableAtmosphere(Atmosphere):
     pressure_Pa: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
+        """Validate the columns and precompute segment slopes and lookup lists."""
         set_ = object.__setattr__
         h = np.array(self.altitude_m, dtype=float).ravel()
         rho = np.array(self.density_kg_m3, dtype=float).ravel()
@@ -943,12 +1038,16 @@ class TableAtmosphere(Atmosphere):
         set_(self, "_h_list", h.tolist())
         set_(self, "_lnrho", lnrho)
         set_(self, "_s_rho", s_rho)
-        set_(self, "_rho_cells", list(zip(h[:-1].tolist(), lnrho[:-1].tolist(), s_rho.tolist())))
+        set_(
+            self,
+            "_rho_cells",
+            list(zip(h[:-1].tolist(), lnrho[:-1].tolist(), s_rho.tolist(), strict=True)),
+        )
         T, p = self.temperature_K, self.pressure_Pa
         if T is not None:
             # Linear temperature segments: T(h) = T_i + b_i (h - h_i).
             b_T = np.diff(T) / dh
-            set_(self, "_T_cells", list(zip(T[:-1].tolist(), b_T.tolist())))
+            set_(self, "_T_cells", list(zip(T[:-1].tolist(), b_T.tolist(), strict=True)))
             set_(self, "_b_T", b_T)
         if p is not None:
             lnp = np.log(p)
@@ -956,7 +1055,7 @@ class TableAtmosphere(Atmosphere):
             s_p = np.diff(lnp) / dh
             set_(self, "_lnp", lnp)
             set_(self, "_s_p", s_p)
-            set_(self, "_p_cells", list(zip(lnp[:-1].tolist(), s_p.tolist())))
+            set_(self, "_p_cells", list(zip(lnp[:-1].tolist(), s_p.tolist(), strict=True)))
 
     @property
     def valid_range(self) -> tuple[float, float]:
@@ -1005,6 +1104,18 @@ class TableAtmosphere(Atmosphere):
         rho = np.exp(self._lnrho[i] + s * (h - self.altitude_m[i]))
         # d rho/dh = rho d(ln rho)/dh = rho s_i (NaN h gives NaN via rho).
         return rho, rho * s
+
+    def _derivatives_scalar(self, h: float) -> tuple[float, float, float]:
+        """Density and its first two derivatives at a Python-float altitude."""
+        rho, grad = self._gradient_scalar(h)
+        # Within a log-linear segment rho'' = rho s^2 = rho'^2/rho.
+        return rho, grad, grad * grad / rho
+
+    def _derivatives_array(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Density and its first two derivatives at an array of altitudes."""
+        rho, grad = self._gradient_array(h)
+        # Within a log-linear segment rho'' = rho s^2 = rho'^2/rho.
+        return rho, grad, grad * grad / rho
 
     def _properties_scalar(self, h: float) -> AtmosphereProperties:
         """All properties at a Python-float altitude."""
@@ -1055,6 +1166,114 @@ class TableAtmosphere(Atmosphere):
         return AtmosphereProperties(T, p, rho, a)
 
 
+def _table_error(name: str, msg: str) -> ValueError:
+    """One-line table error ``"<file>: <msg>"``."""
+    return ValueError(f"{name}: {msg}")
+
+
+def _read_table_lines(name: str) -> list[tuple[int, list[str]]]:
+    """Read a CSV file into ``(line number, stripped fields)``, skipping blanks and comments.
+
+    Parameters
+    ----------
+    name : str
+        File path.
+
+    Returns
+    -------
+    list of (int, list of str)
+        Non-empty, non-comment lines with their 1-based line numbers.
+
+    Raises
+    ------
+    ValueError
+        If the file is missing, unreadable or not UTF-8 text.
+    """
+    try:
+        with open(name, encoding="utf-8-sig", newline="") as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        raise _table_error(name, "file not found") from None
+    except UnicodeDecodeError as exc:
+        where = f"byte {exc.object[exc.start]:#04x} at offset {exc.start}"
+        raise _table_error(name, f"not UTF-8 text ({where})") from None
+    except OSError as exc:
+        raise _table_error(name, f"cannot read file ({exc.strerror or type(exc).__name__})") from None
+    lines = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#"):
+            lines.append((lineno, [f.strip() for f in stripped.split(",")]))
+    return lines
+
+
+def _check_table_header(name: str, lineno: int, cols: list[str]) -> None:
+    """Validate the header columns of a CSV atmosphere table.
+
+    Parameters
+    ----------
+    name : str
+        File path (for messages).
+    lineno : int
+        Line number of the header.
+    cols : list of str
+        Header fields.
+
+    Raises
+    ------
+    ValueError
+        On a wrong start, an unknown or a duplicate column.
+    """
+    expected = ",".join(_REQUIRED_COLUMNS)
+    if tuple(cols[:2]) != _REQUIRED_COLUMNS:
+        got = ",".join(cols)
+        raise _table_error(name, f"row {lineno}: header must start with '{expected}', got {got!r}")
+    for j, c in enumerate(cols[2:], start=3):
+        if c not in _OPTIONAL_COLUMNS:
+            allowed = ", ".join(_OPTIONAL_COLUMNS)
+            raise _table_error(
+                name,
+                f"row {lineno}: column {j}: unknown column {c!r} (allowed after '{expected}': {allowed})",
+            )
+        if c in cols[2 : j - 1]:
+            raise _table_error(name, f"row {lineno}: column {j}: duplicate column {c!r}")
+
+
+def _table_value(name: str, lineno: int, col: str, raw: str) -> float:
+    """Parse one table cell: a finite number, and > 0 unless it is an altitude.
+
+    Parameters
+    ----------
+    name : str
+        File path (for messages).
+    lineno : int
+        Line number.
+    col : str
+        Column name.
+    raw : str
+        Cell text.
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    ValueError
+        If the cell is not a number, not finite, or not > 0 where required.
+    """
+    try:
+        v = float(raw)
+    except ValueError:
+        raise _table_error(name, f"row {lineno}: {col} must be a number, got {raw!r}") from None
+    if not math.isfinite(v):
+        raise _table_error(name, f"row {lineno}: {col} must be finite, got {raw}")
+    if col != "altitude_m" and not v > 0.0:
+        raise _table_error(name, f"row {lineno}: {col} must be > 0, got {raw}")
+    return v
+
+
 def _parse_table(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """Read and validate a CSV atmosphere table.
 
@@ -1074,70 +1293,29 @@ def _parse_table(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         One-line message ``"<file>: row N: ..."`` (N = line number in the file).
     """
     name = os.fspath(path)
-
-    def fail(msg: str) -> ValueError:
-        return ValueError(f"{name}: {msg}")
-
-    try:
-        with open(name, encoding="utf-8-sig", newline="") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise fail("file not found") from None
-    except UnicodeDecodeError as exc:
-        raise fail(f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
-    except OSError as exc:
-        raise fail(f"cannot read file ({exc.strerror or type(exc).__name__})") from None
-
-    header = None
-    rows: list[tuple[int, list[str]]] = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped or stripped.startswith("#"):
-            continue
-        fields = [f.strip() for f in stripped.split(",")]
-        if header is None:
-            header = (lineno, fields)
-        else:
-            rows.append((lineno, fields))
-    expected = ",".join(_REQUIRED_COLUMNS)
-    if header is None:
-        raise fail(f"no header, expected '{expected}'")
-    hline, cols = header
-    if tuple(cols[:2]) != _REQUIRED_COLUMNS:
-        raise fail(f"row {hline}: header must start with '{expected}', got {','.join(cols)!r}")
-    for j, c in enumerate(cols[2:], start=3):
-        if c not in _OPTIONAL_COLUMNS:
-            raise fail(
-                f"row {hline}: column {j}: unknown column {c!r} (allowed after "
-                f"'{expected}': {', '.join(_OPTIONAL_COLUMNS)})"
-            )
-        if c in cols[2 : j - 1]:
-            raise fail(f"row {hline}: column {j}: duplicate column {c!r}")
-
+    lines = _read_table_lines(name)
+    if not lines:
+        raise _table_error(name, f"no header, expected '{','.join(_REQUIRED_COLUMNS)}'")
+    (hline, cols), rows = lines[0], lines[1:]
+    _check_table_header(name, hline, cols)
     values: dict[str, list[float]] = {c: [] for c in cols}
     prev: tuple[int, float] | None = None
     for lineno, fields in rows:
         if len(fields) != len(cols):
-            raise fail(f"row {lineno}: expected {len(cols)} values ({','.join(cols)}), got {len(fields)}")
-        for c, raw in zip(cols, fields):
-            try:
-                v = float(raw)
-            except ValueError:
-                raise fail(f"row {lineno}: {c} must be a number, got {raw!r}") from None
-            if not math.isfinite(v):
-                raise fail(f"row {lineno}: {c} must be finite, got {raw}")
-            if c != "altitude_m" and not v > 0.0:
-                raise fail(f"row {lineno}: {c} must be > 0, got {raw}")
-            if c == "altitude_m":
-                if prev is not None and not v > prev[1]:
-                    raise fail(
-                        f"row {lineno}: altitude_m must be strictly increasing, "
-                        f"got {raw} after {prev[1]!r} (row {prev[0]})"
-                    )
-                prev = (lineno, v)
-            values[c].append(v)
+            expected = f"{len(cols)} values ({','.join(cols)})"
+            raise _table_error(name, f"row {lineno}: expected {expected}, got {len(fields)}")
+        for c, raw in zip(cols, fields, strict=True):
+            values[c].append(_table_value(name, lineno, c, raw))
+        h = values["altitude_m"][-1]
+        if prev is not None and not h > prev[1]:
+            raise _table_error(
+                name,
+                f"row {lineno}: altitude_m must be strictly increasing, "
+                f"got {fields[0]} after {prev[1]!r} (row {prev[0]})",
+            )
+        prev = (lineno, h)
     if len(rows) < 2:
-        raise fail(f"need at least 2 data rows, got {len(rows)}")
+        raise _table_error(name, f"need at least 2 data rows, got {len(rows)}")
     return {c: np.array(v, dtype=float) for c, v in values.items()}
 
 

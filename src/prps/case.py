@@ -25,7 +25,7 @@ class CaseError(ValueError):
 
 @dataclass(frozen=True)
 class Key:
-    """One case key: kind is float, int, bool, str, vec3, inertia, table or floats."""
+    """One case key: kind is float, bool, str, vec3, inertia, floats (fixed length) or list."""
 
     kind: str
     default: Any
@@ -59,11 +59,35 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "atmosphere_table": _k("str", "", "", "CSV altitude_m,density_kg_m3 for atmosphere = table "
                                "(relative to the case file)."),
     },
+    "wind": {
+        "altitude": _k("list", (), "m", "Altitudes of the wind profile, increasing (empty: no wind)."),
+        "east": _k("list", (), "m/s", "Wind towards East at each altitude."),
+        "north": _k("list", (), "m/s", "Wind towards North at each altitude."),
+        "file": _k("str", "", "", "CSV altitude_m,east_m_s,north_m_s instead of the lists "
+                   "(relative to the case file)."),
+    },
     "payload": {
         "mass": _k("float", REQUIRED, "kg", "m1 (Table 1).", check=_POS),
         "inertia": _k("inertia", REQUIRED, "kg m^2",
                       "Inertia about O1 in B1: 3 principal values or a 3x3 matrix (Table 1)."),
         "riser_attachment": _k("vec3", REQUIRED, "m", "r(J1/O1) in B1 (Table 1, Table 3)."),
+        "aerodynamics": _k("bool", False, "", "Apply the payload's aerodynamic force and moment."),
+        "diameter": _k("float", 3.71, "m", "Fore-body diameter D_B (wake, Eq. 27; default: the SRB's "
+                       "146 in, an assumption: the paper gives none).", check=_POS),
+        "reference_area": _k("float", math.nan, "m^2", "S_1 of Eq. 25 (default pi D_B^2 / 4: "
+                             "assumption)."),
+        "reference_length": _k("float", math.nan, "m", "L_1 of Eq. 25 (default D_B: assumption)."),
+        "cp_from_cg": _k("float", 0.0, "m", "Centre of pressure on X_B1 from O1 (assumption: at "
+                         "the CG, the moment being carried by C_PM)."),
+        "axial": _k("list", (0.6989, 0.1915e-8, 12.56, -0.1682e-7, -35.59), "",
+                    "C_A polynomial p0.. in alpha [rad] (Eq. 33; Table 2, SRB)."),
+        "normal": _k("list", (0.2355e-9, 3.645, -0.8473e-8, 15.20, 0.4432e-7), "",
+                     "C_N polynomial (Table 2, SRB)."),
+        "pitch": _k("list", (-0.1927, -7.032, -1.114, -12.87, 33.24), "",
+                    "C_PM polynomial (Table 2, SRB)."),
+        "parity": _k("str", "axisymmetric", "", "axisymmetric: keep the even terms of C_A and the "
+                     "odd terms of C_N, C_PM (docs/models.md); as_given: all.",
+                     choices=("axisymmetric", "as_given")),
     },
     "riser": {
         "mass": _k("float", REQUIRED, "kg", "m2 (Table 1: 1e-6, Table 3: 14.594).", check=_NONNEG),
@@ -94,8 +118,62 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "aerodynamics": _k("bool", False, "", "Apply the parachute's aerodynamic force and moment."),
         "apparent_mass": _k("bool", False, "", "Add the apparent mass and inertia (Eqs. 29, 32)."),
         "included_mass": _k("bool", False, "", "Add the included air mass (Eqs. 13, 32)."),
+        "frozen_air_mass": _k("bool", False, "", "Evaluate included and apparent mass at the "
+                              "initial altitude and hold them (a constant-mass system, as the "
+                              "validation reference); false: at the local density."),
         "wake": _k("bool", False, "", "Reduce the parachute's dynamic pressure in the payload's "
                    "wake (Eqs. 26-27)."),
+        "twist_stiffness": _k("float", 0.0, "N m/rad", "Torsion of the suspension lines against "
+                              "the parachute's spin phi_par relative to the riser (not in the paper; "
+                              "0: a free swivel, and a run stops near phi_par = +-90 deg, the "
+                              "Gamma_3 singularity).", check=_NONNEG),
+        "twist_damping": _k("float", 0.0, "N m s/rad", "Damping of that spin.", check=_NONNEG),
+        "reference_area": _k("float", math.nan, "m^2", "S_3 of Eq. 25 at full size (default "
+                             "pi R_0^2, the nominal area)."),
+        "reference_length": _k("float", math.nan, "m", "L_3 of Eq. 25 (default 2 R_0 = D_0)."),
+        "cp_from_confluence": _k("float", math.nan, "m", "Centre of pressure on X_B3 from J2 "
+                                 "(default L_1: at the canopy; assumption)."),
+        "axial": _k("list", (0.5755, -0.1637e-10, -0.8091, 0.3483e-10, 0.4228), "",
+                    "C_A polynomial p0.. in alpha [rad] (Eq. 33; Table 2, parachute)."),
+        "normal": _k("list", (0.2172e-11, 0.3795, -0.9339e-11, 0.3631, 0.0), "",
+                     "C_N polynomial (Table 2, parachute)."),
+        "pitch": _k("list", (-0.7229e-4, -0.2742, 0.2576e-2, -1.271, -0.02333), "",
+                    "C_PM polynomial (Table 2, parachute)."),
+        "parity": _k("str", "axisymmetric", "", "As [payload] parity.",
+                     choices=("axisymmetric", "as_given")),
+        "wake_a": _k("float", 1.0, "", "a of Eq. 27 (assumption: 20 % centre-line deficit at "
+                     "Z = 10 D_B; Heinrich and Eckstrom's value is not public).", check=_POS),
+        "wake_k": _k("float", 1.0, "", "k of Eq. 27 (assumption: half-width 1.2 D_B at Z = 10 D_B).",
+                     check=_POS),
+        "wake_m": _k("float", 2.0 / 3.0, "", "m of Eq. 27 (self-similar axisymmetric far wake, "
+                     "Tennekes and Lumley 1972).", check=_POS),
+        "wake_n": _k("float", 1.0 / 3.0, "", "n of Eq. 27 (self-similar axisymmetric far wake).",
+                     check=_POS),
+    },
+    "deployment": {
+        "enabled": _k("bool", False, "", "Deploy and inflate (Table 3); false: the parachute is "
+                      "fully inflated at t = 0 (the validation case)."),
+        "t_stretch": _k("float", 1.28, "s", "Line stretch (Table 3).", check=_POS),
+        "t_inflation": _k("float", 0.63, "s", "Inflation to the reefed size (Table 3).", check=_POS),
+        "t_reef_cut_delay": _k("float", 7.0, "s", "Line stretch to reef cut (Table 3; cutters start "
+                               "at line stretch).", check=_POS),
+        "t_disreef": _k("float", 1.4, "s", "Reef cut to full open (Table 3).", check=_POS),
+        "reefing_ratio": _k("float", 0.45, "", "Table 3's reefing ratio; what it scales: "
+                            "reefing_ratio_of.", check=("le", 1.0)),
+        "reefing_ratio_of": _k("str", "drag_area", "", "drag_area: reefed C_D S over full (the "
+                               "paper's usage: its Fig. 8 slows once the reefed canopy opens); "
+                               "diameter: Knacke's D_reef / D_0, drag-area ratio its square.",
+                               choices=("drag_area", "diameter")),
+        "inflation_exponent": _k("float", 1.0, "", "n of Knacke's C_D S ~ (t / t_f)^n (1 for "
+                                 "ribbon canopies; 1 or >= 2, for a finite second rate)."),
+        "packed_size": _k("float", 0.05, "", "Linear size of the packed canopy over the inflated "
+                          "(assumption).", check=_POS),
+        "alignment_frequency": _k("float", 10.0, "rad/s", "While deploying, the lines being pulled "
+                                  "out of the bag hold the parachute along the riser: a joint "
+                                  "spring-damper at J2 of this natural frequency (assumption).",
+                                  check=_POS),
+        "alignment_damping_ratio": _k("float", 1.0, "", "Its damping ratio (assumption: critical).",
+                                      check=_POS),
     },
     "initial": {
         **{f"{n}_deg": _k("float", 0.0, "deg", d) for n, d in (
@@ -190,6 +268,10 @@ def _convert(spec: Key, value: Any, where: str) -> Any:
         if spec.check and not _CHECKS[spec.check[0]](x, spec.check[1]):
             raise CaseError(f"{where} must be {_CHECK_TEXT[spec.check[0]]} {spec.check[1]:g}, got {value!r}")
         return x
+    if kind == "list":
+        if not isinstance(value, (list, tuple)):
+            raise CaseError(f"{where} must be a list of numbers, got {value!r}")
+        return tuple(_number(x, f"{where}[{i}]") for i, x in enumerate(value))
     if kind in ("vec3", "floats"):
         n = 3 if kind == "vec3" else spec.length
         if not isinstance(value, (list, tuple)) or len(value) != n:
@@ -277,6 +359,34 @@ def _cross_checks(s: dict[str, dict[str, Any]], source: str) -> None:
         if par["included_mass"] or par["apparent_mass"]:
             raise CaseError(f"{_where(source, 'parachute', 'mass_model')} = \"given\" excludes "
                             f"included_mass and apparent_mass")
+    _check_wind(s["wind"], source)
+    dep = s["deployment"]
+    if not dep["reefing_ratio"] > 0:
+        raise CaseError(f"{_where(source, 'deployment', 'reefing_ratio')} must be > 0, got "
+                        f"{dep['reefing_ratio']:g}")
+    reefed_area = dep["reefing_ratio"] ** (2 if dep["reefing_ratio_of"] == "diameter" else 1)
+    n = dep["inflation_exponent"]
+    if not (n == 1.0 or n >= 2.0):
+        raise CaseError(f"{_where(source, 'deployment', 'inflation_exponent')} must be 1 or >= 2, "
+                        f"got {n:g}")
+    if not dep["packed_size"] ** 2 < reefed_area:
+        raise CaseError(f"{_where(source, 'deployment', 'packed_size')} must be below the reefed "
+                        f"size, got {dep['packed_size']:g}")
+    pay = s["payload"]
+    if math.isnan(pay["reference_area"]):
+        pay["reference_area"] = math.pi * pay["diameter"] ** 2 / 4
+    if math.isnan(pay["reference_length"]):
+        pay["reference_length"] = pay["diameter"]
+    if math.isnan(par["reference_area"]):
+        par["reference_area"] = math.pi * par["nominal_radius"] ** 2
+    if math.isnan(par["reference_length"]):
+        par["reference_length"] = 2 * par["nominal_radius"]
+    if math.isnan(par["cp_from_confluence"]):
+        par["cp_from_confluence"] = par["confluence_to_canopy"]
+    for sec, key in (("payload", "reference_area"), ("payload", "reference_length"),
+                     ("parachute", "reference_area"), ("parachute", "reference_length")):
+        if not s[sec][key] > 0:
+            raise CaseError(f"{_where(source, sec, key)} must be > 0, got {s[sec][key]:g}")
     if math.isnan(ini["riser_length"]):
         ini["riser_length"] = s["riser"]["unstretched_length"]
     elif ini["riser_length"] <= 0:
@@ -296,6 +406,47 @@ def _cross_checks(s: dict[str, dict[str, Any]], source: str) -> None:
     if env["atmosphere_table"]:
         table = Path(source).parent / env["atmosphere_table"]
         env["atmosphere_table"] = str(table)
+
+
+def _check_wind(w: dict[str, Any], source: str) -> None:
+    """Wind lists or file: equal lengths, increasing altitudes; the file is read here."""
+    if w["file"]:
+        if w["altitude"]:
+            raise CaseError(f"{_where(source, 'wind', 'file')}: give the file or the lists, not both")
+        path = Path(source).parent / w["file"]
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except OSError as e:
+            raise CaseError(f"{path}: cannot read wind file ({e.strerror or e})") from None
+        head = [c.strip() for c in lines[0].split(",")] if lines else []
+        if head != ["altitude_m", "east_m_s", "north_m_s"]:
+            raise CaseError(f"{path}: header must be altitude_m,east_m_s,north_m_s, got {lines[:1]}")
+        cols: list[list[float]] = [[], [], []]
+        for i, line in enumerate(lines[1:], start=2):
+            if not line.strip():
+                continue
+            cells = line.split(",")
+            if len(cells) != 3:
+                raise CaseError(f"{path}: line {i}: expected 3 values, got {line!r}")
+            for c, cell in zip(cols, cells, strict=True):
+                c.append(_number(_float_or(cell), f"{path}: line {i}"))
+        w["altitude"], w["east"], w["north"] = (tuple(c) for c in cols)
+        w["file"] = str(path)
+    n = len(w["altitude"])
+    if len(w["east"]) != n or len(w["north"]) != n:
+        raise CaseError(f"{_where(source, 'wind', 'east')}: altitude, east and north must have the "
+                        f"same length, got {n}, {len(w['east'])}, {len(w['north'])}")
+    if n == 1:
+        raise CaseError(f"{_where(source, 'wind', 'altitude')} needs 0 or at least 2 levels, got 1")
+    if any(b <= a for a, b in zip(w["altitude"], w["altitude"][1:])):
+        raise CaseError(f"{_where(source, 'wind', 'altitude')} must increase, got {list(w['altitude'])}")
+
+
+def _float_or(text: str) -> Any:
+    try:
+        return float(text)
+    except ValueError:
+        return text.strip()
 
 
 def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None) -> Case:

@@ -30,6 +30,16 @@ def _per_body(x: np.ndarray) -> np.ndarray:
     return x.reshape(x.shape[:-1] + (x.shape[-1] // 3, 3))
 
 
+def mass_matrix(Omega: np.ndarray, V: np.ndarray, mass: np.ndarray, inertia: np.ndarray
+                ) -> np.ndarray:
+    """Omega^T [I] Omega + V^T [m] V (left side of Eq. 3) from per-body blocks, (..., n, n)."""
+    Om = Omega.reshape(Omega.shape[:-2] + (-1, 3, Omega.shape[-1]))
+    Vb = V.reshape(Om.shape)
+    IOm = np.einsum("...kij,...kjn->...kin", inertia, Om)
+    mV = mass[..., :, None, None] * Vb
+    return np.einsum("...kim,...kin->...mn", Om, IOm) + np.einsum("...kim,...kin->...mn", Vb, mV)
+
+
 @dataclass(frozen=True)
 class KaneTerms:
     """The parts of Eq. 3 at one (batch of) state(s), named as in the paper.
@@ -73,11 +83,7 @@ class KaneTerms:
 
     def lhs(self) -> np.ndarray:
         """Generalized mass matrix Omega^T [I] Omega + V^T [m] V (Eq. 3), (..., 12, 12)."""
-        Om = self.Omega.reshape(self.Omega.shape[:-2] + (-1, 3, self.Omega.shape[-1]))
-        Vb = self.V.reshape(Om.shape)
-        IOm = np.einsum("...kij,...kjn->...kin", self.inertia, Om)
-        mV = self.mass[..., :, None, None] * Vb
-        return np.einsum("...kim,...kin->...mn", Om, IOm) + np.einsum("...kim,...kin->...mn", Vb, mV)
+        return mass_matrix(self.Omega, self.V, self.mass, self.inertia)
 
     def rhs(self) -> np.ndarray:
         """Generalized active minus remainder inertia forces (right side of Eq. 3), (..., 12)."""

@@ -16,7 +16,8 @@ principles is in docs/models.md ("Parachute inertia"):
 
 each moved to the parachute mass centre O3 by the parallel-axis theorem. Gravity acts on the
 material mass m_C + m_L only: the included air's weight is carried by its buoyancy, and the
-apparent mass is a pressure effect, not matter.
+apparent mass is a pressure effect, not matter. So the weight acts at the material's own mass
+centre (``material_cg``), not at O3 when included air moves O3 towards the canopy.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class ParachuteMass:
     included_mass: Jet
     apparent_mass: Jet
     L_cm: Jet  # confluence point J2 to the mass centre O3 (Eq. 13)
+    material_cg: Jet  # J2 to the mass centre of the material alone (where its weight acts)
     Ixx: Jet  # about O3 in B3 (Eqs. 31-32)
     Iyy: Jet
     Izz: Jet  # = Iyy for the paper's axisymmetric parachute
@@ -63,8 +65,12 @@ class ParachuteMass:
 
 def parachute(canopy_mass: float, lines_mass: float, line_length: float, L1: float,
               nominal_radius: float, canopy_radius: float, canopy_height: float, size: Jet,
-              rho: Jet, alpha_0: float, included: bool, apparent: bool) -> ParachuteMass:
+              rho: Jet, alpha_0: float, included: bool, apparent: bool,
+              deployed: Jet | float = 1.0) -> ParachuteMass:
     """Eqs. 13, 14, 29a, 31, 32 for a canopy at a fraction ``size`` of its inflated dimensions.
+
+    Returns jets: evaluate on jets of density, size and deployed fraction in time and every
+    property comes with its first and second time derivative.
 
     Parameters
     ----------
@@ -75,26 +81,34 @@ def parachute(canopy_mass: float, lines_mass: float, line_length: float, L1: flo
     rho : air density at the parachute (a jet: its rate comes from the descent rate).
     alpha_0 : Eq. 29b for the canopy's shape (:func:`alpha0`).
     included, apparent : the case switches ``included_mass`` and ``apparent_mass``.
+    deployed : fraction f of the lines paid out (a jet; 1 from line stretch on). The pack (canopy
+        and the lines still in it) sits at f L_1 from the confluence point, the deployed lines
+        span f L_s; at f = 1 this is the paper's geometry.
     """
     mC, mL, Ls = canopy_mass, lines_mass, line_length
-    size, rho = Jet.of(size), Jet.of(rho)
+    size, rho, f = Jet.of(size), Jet.of(rho), Jet.of(deployed)
     r, h = canopy_radius * size, canopy_height * size
     beta = jet.asin(r / Ls)
-    L_cms = 0.5 * Ls * jet.cos(beta)  # Eq. 14
+    span = f * Ls * jet.cos(beta)  # deployed lines' axial extent
+    pack = f * L1  # the canopy (and the lines still packed with it)
+    lines_cg = f * (0.5 * span) + (1.0 - f) * pack  # Eq. 14 at f = 1: L_cms = L_s cos(beta) / 2
     m_I = rho * ((2.0 / 3.0) * jet.PI) * r * r * h  # Eq. 13: air filling the half-spheroid
     m_A = (alpha_0 / (2.0 - alpha_0)) * m_I  # Eq. 29a
     inc = 1.0 if included else 0.0
     app = 1.0 if apparent else 0.0
     # Eq. 13: the included air sits with the canopy at L_1 (it moves the mass centre).
-    L_cm = (mL * L_cms + mC * L1 + inc * m_I * L1) / (mL + mC + inc * m_I)
+    L_cm = (mL * lines_cg + mC * pack + inc * m_I * pack) / (mL + mC + inc * m_I)
     sin2 = (r / Ls) * (r / Ls)
     cos2 = 1.0 - sin2
-    d_lines = L_cms - L_cm
-    d_canopy = L1 - L_cm
-    d2 = d_canopy * d_canopy
-    # Eq. 32, lines: a cone of rods, J = (m_L L_s^2 / 3) diag(cos^2, sin^2/2, sin^2/2) at the apex.
-    Ixx = mL * r * r / 3.0
-    Iyy = mL * Ls * Ls * (cos2 / 12.0 + sin2 / 6.0) + mL * d_lines * d_lines
+    d_deployed = 0.5 * span - L_cm
+    d_packed = pack - L_cm
+    d2 = d_packed * d_packed
+    # Eq. 32, lines: a cone of rods, J = (m_L L_s^2 / 3) diag(cos^2, sin^2/2, sin^2/2) at the apex;
+    # while deploying, the paid-out fraction is such a cone of length f L_s, the rest sits in the pack.
+    fL = f * Ls
+    Ixx = f * mL * r * r / 3.0
+    Iyy = (f * mL * (fL * fL * (cos2 / 12.0 + sin2 / 6.0) + d_deployed * d_deployed)
+           + (1.0 - f) * mL * d2)
     # Canopy: half homoeoid, J_ii = m a_i^2 / 3 about the base centre; its centroid h/2 above it.
     Ixx = Ixx + (2.0 / 3.0) * mC * r * r
     Iyy = Iyy + mC * (r * r / 3.0 + h * h / 12.0) + mC * d2
@@ -111,6 +125,7 @@ def parachute(canopy_mass: float, lines_mass: float, line_length: float, L1: flo
         included_mass=m_I,
         apparent_mass=m_A,
         L_cm=L_cm,
+        material_cg=(mL * lines_cg + mC * pack) / (mL + mC),
         Ixx=Ixx,
         Iyy=Iyy,
         Izz=Iyy,

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from prps import integrate
+from prps import integrate, outputs
 from prps.integrate import Event
 from prps.model import Model
 from prps.state import ALTITUDE, INDEX, X_NAMES
@@ -30,10 +30,13 @@ class Result:
     message: str = ""
     nfev: int = 0
     wall_time: float = 0.0
+    series: dict[str, np.ndarray] = field(default_factory=dict)  # prps.outputs.UNITS
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """A state's time series by name (``result["x0"]``)."""
-        return self.x[:, INDEX[name]]
+        """A state's or a diagnostic's time series by name (``result["x0"]``, ``result["riser_tension"]``)."""
+        if name in INDEX:
+            return self.x[:, INDEX[name]]
+        return self.series[name]
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -54,7 +57,7 @@ def state_problem(t: float, x: np.ndarray) -> str | None:
 
 
 def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = None,
-             events: tuple[Event, ...] = (SPLASHDOWN,)) -> Result:
+             events: tuple[Event, ...] = (SPLASHDOWN,), with_series: bool = True) -> Result:
     """Integrate ``model`` from its initial state with the case's [simulation] settings.
 
     Parameters
@@ -63,11 +66,12 @@ def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = N
     t_end : override of ``[simulation] t_end``.
     x0 : override of the initial state.
     events : state events; by default splashdown (x0 = 0), which ends the run.
+    with_series : compute the diagnostics (:mod:`prps.outputs`) over the run.
     """
     sim = model.case["simulation"]
     t_end = sim["t_end"] if t_end is None else t_end
     x0 = model.initial_state() if x0 is None else np.asarray(x0, dtype=float)
-    breakpoints = model.breakpoints() if hasattr(model, "breakpoints") else ()
+    breakpoints = model.breakpoints()
     if sim["integrator"] == "rk4":
         sol = integrate.rk4(model.rhs, x0, t_end, sim["dt"], events, breakpoints,
                             check=state_problem)
@@ -75,5 +79,11 @@ def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = N
         sol = integrate.scipy_ivp(model.rhs, x0, t_end, sim["dt"], sim["integrator"],
                                   sim["rtol"], sim["atol"], events, breakpoints,
                                   check=state_problem)
-    return Result(model.case.name, sol.t, sol.x, sol.events, sol.status, sol.message,
-                  sol.nfev, sol.wall_time)
+    t_last = sol.t[-1]
+    events = [(n, te) for n, te in model.schedule.times.items() if te <= t_last] + sol.events
+    events.sort(key=lambda e: e[1])
+    result = Result(model.case.name, sol.t, sol.x, events, sol.status, sol.message, sol.nfev,
+                    sol.wall_time)
+    if with_series:
+        result.series = outputs.series(model, sol.t, sol.x)
+    return result

@@ -1,0 +1,37 @@
+"""The payload's wake on the parachute's dynamic pressure (paper Eqs. 26-27).
+
+The wake behind the fore-body (diameter D_B) is taken as Gaussian (Peterson and Johnson 2013,
+after Heinrich and Eckstrom 1963): u/U = 1 - D1 exp(D2 rr^2), with rr the radial distance over
+D_B and
+
+    D1 = a / (Z/D_B)^m,     D2 = -1 / (0.435 k^2 (Z/D_B)^(2n))          (Eq. 27)
+
+Z being the axial distance from the fore-body. Averaging the dynamic pressure (u/U)^2 over a
+disk of radius r (over D_B) gives Eq. 26 (derivation in docs/models.md):
+
+    Q_par / Q_inf = 1 + (2 / r^2) (D1 / D2) [1 - e^(D2 r^2) + (D1/4) e^(2 D2 r^2) - D1/4]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def wake_constants(z_over_d: np.ndarray, a: float, k: float, m: float, n: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 27: D1 and D2 at ``z_over_d`` = Z / D_B > 0."""
+    z = np.asarray(z_over_d, dtype=float)
+    return a / z**m, -1.0 / (0.435 * k * k * z ** (2.0 * n))
+
+
+def pressure_ratio(r_over_d: np.ndarray, z_over_d: np.ndarray, a: float, k: float, m: float,
+                   n: float) -> np.ndarray:
+    """Eq. 26: disk-averaged Q_par / Q_inf; 1 where the canopy is not downstream (Z <= 0)."""
+    z = np.asarray(z_over_d, dtype=float)
+    behind = z > 0
+    zs = np.where(behind, z, 1.0)
+    d1, d2 = wake_constants(zs, a, k, m, n)
+    r2 = np.asarray(r_over_d, dtype=float) ** 2
+    e = np.exp(d2 * r2)
+    ratio = 1.0 + (2.0 / r2) * (d1 / d2) * (1.0 - e + 0.25 * d1 * e * e - 0.25 * d1)
+    return np.where(behind, ratio, 1.0)
