@@ -27,6 +27,7 @@ axisymmetric body. docs/models.md lists this decision.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -54,6 +55,7 @@ class BodyAero:
     cp: float = 0.0
     parity: str = "axisymmetric"
 
+    @cached_property
     def polynomials(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Coefficient arrays (highest power last) after the parity choice."""
         def keep(p: tuple[float, ...], odd: bool) -> np.ndarray:
@@ -97,12 +99,13 @@ def aero_load(body: BodyAero, v_cp: np.ndarray, rho: np.ndarray, cp_from_cg: np.
         S scales with scale^2 and L with scale.
     q_factor : (...,) dynamic-pressure ratio (the fore-body wake, Eq. 26).
     """
-    ca_p, cn_p, cm_p = body.polynomials()
+    ca_p, cn_p, cm_p = body.polynomials
     v = np.asarray(v_cp, dtype=float)
     speed2 = np.einsum("...i,...i->...", v, v)
     speed = np.sqrt(speed2)
     cross = np.sqrt(v[..., 1] ** 2 + v[..., 2] ** 2)
-    alpha = np.arctan2(cross, -v[..., 0])  # total angle of attack, [0, pi]
+    alpha = np.arctan2(cross, -v[..., 0] + 0.0 * speed)  # total angle of attack, [0, pi]
+    alpha = np.where(speed > 0.0, alpha, 0.0)  # at rest in the air: no angle (and no load)
     q = 0.5 * np.asarray(rho) * speed2 * q_factor
     qs = q * body.area * np.asarray(scale) ** 2
     ca, cn, cm = _poly(ca_p, alpha), _poly(cn_p, alpha), _poly(cm_p, alpha)
@@ -115,7 +118,6 @@ def aero_load(body: BodyAero, v_cp: np.ndarray, rho: np.ndarray, cp_from_cg: np.
     # r(CP/CG) x F with r = (x, 0, 0): (0, -x F_z, x F_y)
     x = np.asarray(cp_from_cg)
     moment = moment + np.stack([np.zeros_like(m_pitch), -x * force[..., 2], x * force[..., 1]], axis=-1)
-    del speed
     return AeroLoad(force, moment, alpha, q)
 
 

@@ -141,7 +141,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     "C_PM polynomial (Table 2, parachute)."),
         "parity": _k("str", "axisymmetric", "", "As [payload] parity.",
                      choices=("axisymmetric", "as_given")),
-        "wake_a": _k("float", 1.0, "", "a of Eq. 27 (assumption: 20 % centre-line deficit at "
+        "wake_a": _k("float", 1.0, "", "a of Eq. 27 (assumption: 21.5 % centre-line deficit at "
                      "Z = 10 D_B; Heinrich and Eckstrom's value is not public).", check=_POS),
         "wake_k": _k("float", 1.0, "", "k of Eq. 27 (assumption: half-width 1.2 D_B at Z = 10 D_B).",
                      check=_POS),

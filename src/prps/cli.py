@@ -1,83 +1,173 @@
-"""Command line: ``prps run CASE.toml`` (and ``python -m prps``)."""
+"""The ``prps`` command: run, plot, check and list cases (also ``python -m prps``).
+
+Errors in the input end in one line, ``error: FILE: [section] key ...``, and exit status 2; a
+run that fails numerically still writes what it computed, marked incomplete, and exits 1.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from prps import massprops
 from prps.case import CaseError, load_case
+from prps.jet import Jet
 from prps.model import Model
+from prps.progress import Progress
 from prps.simulation import simulate
-from prps.state import INDEX
+from prps.state import X_NAMES
+from prps.writers import resolved_toml, summary, write_run
 
 
 def bundled_cases() -> dict[str, Path]:
-    """Cases shipped with the package (``cases/`` beside ``src/`` in a checkout)."""
-    root = Path(__file__).resolve().parents[2] / "cases"
-    out = {p.stem: p for p in sorted(root.glob("*.toml"))} if root.is_dir() else {}
-    try:
-        pkg = resources.files("prps").joinpath("cases")
-        for p in pkg.iterdir():
-            if p.name.endswith(".toml"):
-                out.setdefault(p.name[:-5], Path(str(p)))
-    except (FileNotFoundError, NotADirectoryError):
-        pass
-    return out
+    """Cases shipped with the package, by name."""
+    folder = resources.files("prps").joinpath("cases")
+    return {Path(str(p)).stem: Path(str(p)) for p in sorted(folder.iterdir(), key=str)
+            if str(p).endswith(".toml")}
 
 
 def resolve_case_path(name: str) -> Path:
+    """A path to a case file, or the bundled case of that name."""
     p = Path(name)
     if p.suffix == ".toml" or p.exists():
         return p
     cases = bundled_cases()
     if name in cases:
         return cases[name]
-    raise CaseError(f"{name}: no such case file or bundled case (prps cases lists them)")
+    raise CaseError(f"{name}: no such case file or bundled case (`prps cases` lists them: "
+                    f"{', '.join(cases)})")
 
 
-def _summary(result, model) -> str:
-    t, x = result.t, result.x
-    speed = np.linalg.norm(x[:, [INDEX["dx0"], INDEX["dy0"], INDEX["dz0"]]], axis=1)
-    T = model.riser_tension(x)
-    i = int(np.argmax(T))
-    lines = [
-        f"case        {result.case_name}",
-        f"status      {result.status}{': ' + result.message if result.message else ''}",
-        f"simulated   0 .. {t[-1]:.3f} s in {len(t) - 1} steps, {result.nfev} rhs evaluations, "
-        f"{result.wall_time:.2f} s wall",
-        f"altitude    {x[0, INDEX['x0']]:.1f} m -> {x[-1, INDEX['x0']]:.1f} m",
-        f"speed       {speed[0]:.2f} m/s -> {speed[-1]:.2f} m/s",
-        f"riser       peak tension {T[i] / 1e3:.1f} kN at t = {t[i]:.3f} s",
-        f"theta_pay   {np.degrees(x[-1, INDEX['theta_pay']]):+.3f} deg at the end "
-        f"(range {np.degrees(x[:, INDEX['theta_pay']].min()):+.2f} .. "
-        f"{np.degrees(x[:, INDEX['theta_pay']].max()):+.2f})",
-    ]
-    lines += [f"event       {n} at t = {te:.3f} s" for n, te in result.events]
+def _fmt(d: dict | None, unit: str, scale: float = 1.0) -> str:
+    return "-" if not d else f"{d['value'] / scale:.4g} {unit} at t = {d['t_s']:.3f} s"
+
+
+def _report(s: dict) -> str:
+    lines = [f"case        {s['case']}  ({'complete' if s['complete'] else 'INCOMPLETE'}: "
+             f"{s['status']}{', ' + s['message'] if s['message'] else ''})",
+             f"simulated   0 .. {s['t_end_s']:.3f} s, {s['steps']} steps, {s['rhs_evaluations']} rhs "
+             f"evaluations, {s['wall_time_s']:.2f} s wall",
+             f"riser       peak tension {_fmt(s['peak_riser_tension_N'], 'kN', 1e3)}",
+             f"payload     peak aerodynamic load {_fmt(s['peak_payload_aero_load_N'], 'kN', 1e3)}",
+             f"alpha       payload max {_fmt(s['max_alpha_pay_deg'], 'deg')}, parachute max "
+             f"{_fmt(s['max_alpha_par_deg'], 'deg')}",
+             f"final       speed {s['final_speed_m_s']:.2f} m/s"]
+    if s["landing"]:
+        la = s["landing"]
+        lines.append(f"landing     t = {la['t_s']:.2f} s, {la['east_m']:.1f} m east, "
+                     f"{la['north_m']:.1f} m north of the start")
+    lines += [f"event       {e['name']:<13} t = {e['t_s']:.3f} s" for e in s["events"]]
     return "\n".join(lines)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    case = load_case(resolve_case_path(args.case))
+    path = resolve_case_path(args.case)
+    case = load_case(path)
     model = Model(case, backend=args.backend)
-    result = simulate(model)
-    print(_summary(result, model))
-    return 0 if result.status != "failed" else 1
+    progress = Progress(case["simulation"]["t_end"], enabled=False if args.quiet else None)
+    try:
+        result = simulate(model, progress=progress)
+    finally:
+        progress.close()
+    outdir = Path(args.output) if args.output else Path("out") / case.name
+    write_run(outdir, result, case, args.backend)
+    s = json.loads((outdir / "summary.json").read_text())
+    if not s["complete"]:
+        state = ", ".join(f"{n}={v:.6g}" for n, v in zip(X_NAMES, result.x[-1], strict=True))
+        print(f"error: {path}: run stopped at t = {result.t[-1]:.6g} s: {result.message}; "
+              f"state: {state}; partial output in {outdir}", file=sys.stderr)
+    if not args.quiet:
+        print(_report(s))
+        print(f"output      {outdir}/ (timeseries.csv, timeseries.npz, summary.json, case.toml)")
+    if args.plot:
+        from prps.plots import main_plot
+
+        if main_plot(outdir) != 0:
+            return 2
+    if result.status == "interrupted":
+        return 130
+    return 0 if s["complete"] else 1
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from prps.plots import main_plot
+
+    return main_plot(Path(args.outdir))
+
+
+def derived(model: Model) -> dict[str, float]:
+    """Parameters the model derives from the case at t = 0 (alpha_0, air masses, CG, inertia)."""
+    p = model.params
+    x0 = model.initial_state()
+    h = x0[8] + p.density_height
+    rho = float(model.atmosphere.density(h))
+    pm = massprops.parachute(p.canopy_mass, p.lines_mass, p.line_length, p.L1, p.R0,
+                             p.canopy_radius, p.canopy_height, model.schedule.size(0.0), Jet(rho),
+                             p.alpha_0, p.included, p.apparent, model.schedule.deployed(0.0))
+    ms = model.mass_state(0.0, x0)
+    dx = model.rhs(0.0, x0)
+    if not np.all(np.isfinite(dx)):
+        raise CaseError(f"{model.case.source}: the initial state gives a non-finite right-hand side")
+    return {"alpha_0": p.alpha_0, "density_at_canopy_kg_m3": rho,
+            "included_mass_kg": float(pm.included_mass.v), "apparent_mass_kg": float(pm.apparent_mass.v),
+            "parachute_inertial_mass_kg": float(ms.mass[2]),
+            "parachute_cg_from_confluence_m": float(ms.p[3]),
+            "parachute_inertia_kg_m2": [float(ms.inertia[2, i, i]) for i in range(3)],
+            "riser_tension_N": float(model.riser_tension(x0))}
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    path = resolve_case_path(args.case)
+    case = load_case(path)
+    d = derived(Model(case, backend="numpy"))
+    print(resolved_toml(case), end="")
+    print("\n# derived at t = 0 (prps check)")
+    for k, v in d.items():
+        print(f"# {k} = {v}")
+    print(f"ok: {path} is a valid case", file=sys.stderr)
+    return 0
+
+
+def cmd_cases(args: argparse.Namespace) -> int:
+    for name, path in bundled_cases().items():
+        desc = load_case(path)["case"]["description"]
+        print(f"{name:<28} {desc}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="prps", description="Parachute-riser-payload simulation "
-                                 "(12 DoF, Kane's equations).",
-                                 epilog="example: prps run cases/validation_ibrahim_engdahl.toml")
-    sub = ap.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="simulate a case and print a summary",
-                         epilog="example: prps run cases/validation_ibrahim_engdahl.toml")
-    run.add_argument("case", help="case file (.toml) or bundled case name")
-    run.add_argument("--backend", choices=("numpy", "c"), default="numpy")
+    ex = argparse.RawDescriptionHelpFormatter
+    ap = argparse.ArgumentParser(prog="prps", formatter_class=ex,
+                                 description="Parachute-riser-payload simulation, 12 DoF, Kane's "
+                                 "equations (paper Eq. 3).",
+                                 epilog="examples:\n  prps cases\n  prps run end_to_end --plot\n"
+                                 "  prps check my_case.toml\n  prps plot out/end_to_end")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = sub.add_parser("run", help="simulate a case and write its results", formatter_class=ex,
+                         epilog="example:\n  prps run end_to_end -o out/e2e --plot")
+    run.add_argument("case", help="case file (.toml) or the name of a bundled case")
+    run.add_argument("-o", "--output", help="output folder (default out/<case name>/)")
+    run.add_argument("--backend", choices=("numpy", "c"), default="numpy",
+                     help="kinematics kernels (default numpy)")
+    run.add_argument("--plot", action="store_true", help="also write the figures (needs prps[plot])")
+    run.add_argument("--quiet", action="store_true", help="no progress bar, no report")
     run.set_defaults(func=cmd_run)
+    plot = sub.add_parser("plot", help="figures of the paper's Figs. 2-8 from a run's folder",
+                          formatter_class=ex, epilog="example:\n  prps plot out/end_to_end")
+    plot.add_argument("outdir", help="a folder written by prps run")
+    plot.set_defaults(func=cmd_plot)
+    check = sub.add_parser("check", help="validate a case, print it resolved with derived values",
+                           formatter_class=ex, epilog="example:\n  prps check end_to_end")
+    check.add_argument("case", help="case file (.toml) or the name of a bundled case")
+    check.set_defaults(func=cmd_check)
+    cases = sub.add_parser("cases", help="list the bundled cases", formatter_class=ex,
+                           epilog="example:\n  prps cases")
+    cases.set_defaults(func=cmd_cases)
     return ap
 
 
@@ -87,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as e:  # e.g. an atmosphere table's own check
+        print(f"error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
 
 

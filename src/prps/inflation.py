@@ -45,6 +45,11 @@ class Schedule:
     alignment_frequency: float = 0.0
     alignment_damping_ratio: float = 0.0
 
+    def __post_init__(self) -> None:
+        if self.enabled and not (self.exponent == 1.0 or self.exponent >= 2.0):
+            raise ValueError(f"inflation exponent must be 1 or >= 2 (finite second rate), got "
+                             f"{self.exponent:g}")
+
     @staticmethod
     def from_case(dep) -> Schedule:
         if not dep["enabled"]:
@@ -77,9 +82,10 @@ class Schedule:
         if not self.enabled:
             return FULL
         T = self.t_stretch
-        tau = np.clip(np.asarray(t, dtype=float) / T, 0.0, 1.0)
+        t = np.asarray(t, dtype=float)
+        tau = np.clip(t / T, 0.0, 1.0)
         return Jet(tau * tau * (3.0 - 2.0 * tau), 6.0 * tau * (1.0 - tau) / T,
-                   np.where(tau < 1.0, (6.0 - 12.0 * tau) / (T * T), 0.0))
+                   np.where((t > 0.0) & (tau < 1.0), (6.0 - 12.0 * tau) / (T * T), 0.0) + 0.0)
 
     def deploying(self, t: np.ndarray | float) -> np.ndarray | bool:
         """True before line stretch (while the lines pay out)."""

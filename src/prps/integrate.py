@@ -42,11 +42,15 @@ class Solution:
 
 
 class _Counted:
-    def __init__(self, f: Rhs) -> None:
-        self.f, self.n = f, 0
+    """Counts evaluations; reports the furthest time reached to ``progress``."""
+
+    def __init__(self, f: Rhs, progress: Callable[[float], None] | None = None) -> None:
+        self.f, self.n, self.progress = f, 0, progress
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         self.n += 1
+        if self.progress is not None and self.n % 64 == 0:
+            self.progress(t)
         return self.f(t, x)
 
 
@@ -79,17 +83,31 @@ def _hermite(t0: float, x0: np.ndarray, f0: np.ndarray, t1: float, x1: np.ndarra
 
 def rk4(f: Rhs, x0: np.ndarray, t_end: float, dt: float, events: Sequence[Event] = (),
         breakpoints: Sequence[float] = (), t0: float = 0.0,
-        check: Callable[[float, np.ndarray], str | None] | None = None) -> Solution:
+        check: Callable[[float, np.ndarray], str | None] | None = None,
+        progress: Callable[[float], None] | None = None) -> Solution:
     """Integrate with fixed-step RK4 from ``t0`` to ``t_end``.
 
     Steps are ``dt`` except where shortened to land on a breakpoint or on ``t_end``. An event
     crossing inside a step is located on the step's cubic Hermite interpolant and the step is
-    redone to that time. ``check(t, x)`` may return a reason to stop (a failed run).
+    redone to that time. ``check(t, x)`` may return a reason to stop (a failed run). Ctrl-C
+    (KeyboardInterrupt) ends the run with what was computed, status "interrupted".
     """
     start = time.perf_counter()
-    fc = _Counted(f)
-    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+    fc = _Counted(f, progress)
     ts, xs, found = [t0], [np.array(x0, dtype=float)], []
+    try:
+        return _rk4(fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found)
+    except KeyboardInterrupt:
+        return Solution(np.array(ts), np.array(xs), found, "interrupted", "interrupted (Ctrl-C)",
+                        fc.n, time.perf_counter() - start)
+    except np.linalg.LinAlgError as e:
+        return Solution(np.array(ts), np.array(xs), found, "failed",
+                        f"singular mass matrix ({e}) after t = {ts[-1]:.6g} s", fc.n,
+                        time.perf_counter() - start)
+
+
+def _rk4(fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found) -> Solution:
+    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
     t, x = t0, np.array(x0, dtype=float)
     k = fc(t, x)
     g = [e.function(t, x) for e in events]
@@ -134,15 +152,31 @@ def rk4(f: Rhs, x0: np.ndarray, t_end: float, dt: float, events: Sequence[Event]
 def scipy_ivp(f: Rhs, x0: np.ndarray, t_end: float, dt: float, method: str = "DOP853",
               rtol: float = 1e-8, atol: float = 1e-8, events: Sequence[Event] = (),
               breakpoints: Sequence[float] = (), t0: float = 0.0,
-              check: Callable[[float, np.ndarray], str | None] | None = None) -> Solution:
+              check: Callable[[float, np.ndarray], str | None] | None = None,
+              progress: Callable[[float], None] | None = None) -> Solution:
     """Integrate with ``scipy.integrate.solve_ivp``, restarted at each breakpoint.
 
-    Output every ``dt`` (and at events and breakpoints).
+    Output every ``dt`` (and at events and breakpoints). Ctrl-C ends the run with the segments
+    finished so far, status "interrupted".
     """
     start = time.perf_counter()
-    fc = _Counted(f)
-    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+    fc = _Counted(f, progress)
     ts, xs, found = [t0], [np.array(x0, dtype=float)], []
+    try:
+        return _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, start,
+                    ts, xs, found)
+    except KeyboardInterrupt:
+        return Solution(np.array(ts), np.array(xs), found, "interrupted", "interrupted (Ctrl-C)",
+                        fc.n, time.perf_counter() - start)
+    except np.linalg.LinAlgError as e:
+        return Solution(np.array(ts), np.array(xs), found, "failed",
+                        f"singular mass matrix ({e}) after t = {ts[-1]:.6g} s", fc.n,
+                        time.perf_counter() - start)
+
+
+def _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, start, ts, xs,
+         found) -> Solution:
+    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
     t, x = t0, np.array(x0, dtype=float)
     ev_funcs = []
     for e in events:
@@ -151,8 +185,8 @@ def scipy_ivp(f: Rhs, x0: np.ndarray, t_end: float, dt: float, method: str = "DO
         ev_funcs.append(fn)
     for stop in stops:
         grid = np.arange(t, stop, dt)[1:]
-        sol = solve_ivp(fc, (t, stop), x, method=method, rtol=rtol, atol=atol,
-                        t_eval=np.append(grid, stop) if len(grid) == 0 or grid[-1] < stop else grid,
+        grid = np.append(grid[grid < stop - 1e-9 * dt], stop)
+        sol = solve_ivp(fc, (t, stop), x, method=method, rtol=rtol, atol=atol, t_eval=grid,
                         events=ev_funcs or None)
         if sol.status == -1:
             return Solution(np.array(ts), np.array(xs), found, "failed", sol.message, fc.n,

@@ -106,7 +106,7 @@ def parachute(canopy_mass: float, lines_mass: float, line_length: float, L1: flo
     # Eq. 32, lines: a cone of rods, J = (m_L L_s^2 / 3) diag(cos^2, sin^2/2, sin^2/2) at the apex;
     # while deploying, the paid-out fraction is such a cone of length f L_s, the rest sits in the pack.
     fL = f * Ls
-    Ixx = f * mL * r * r / 3.0
+    Ixx = f * f * f * mL * r * r / 3.0  # f m_L at the cone's radius f r (length f L_s)
     Iyy = (f * mL * (fL * fL * (cos2 / 12.0 + sin2 / 6.0) + d_deployed * d_deployed)
            + (1.0 - f) * mL * d2)
     # Canopy: half homoeoid, J_ii = m a_i^2 / 3 about the base centre; its centroid h/2 above it.

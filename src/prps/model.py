@@ -151,9 +151,9 @@ class Model:
         self.schedule = Schedule.from_case(case["deployment"])
         self._kinematics = kinematics.kernel(backend)
         p = self.params
-        self._variable_parachute = p.given is None and (p.included or p.apparent
-                                                        or self.schedule.enabled)
         self._rho_varies = not (p.frozen_air_mass or kind == "constant")
+        self._variable_parachute = p.given is None and (
+            self.schedule.enabled or ((p.included or p.apparent) and self._rho_varies))
         self._rho_frozen = float(self.atmosphere.density(
             case["initial"]["position"][0] + p.density_height))
         self._constant_parachute = None if self._variable_parachute else self._fixed_parachute()

@@ -20,7 +20,7 @@ UNITS: dict[str, str] = {
     "wind_east": "m/s", "wind_north": "m/s",
     "speed": "m/s", "descent_rate": "m/s",
     "alpha_pay_deg": "deg", "alpha_par_deg": "deg",
-    "q_pay": "Pa", "q_par": "Pa", "wake_factor": "-", "density": "kg/m^3",
+    "dynamic_pressure_pay": "Pa", "dynamic_pressure_par": "Pa", "wake_factor": "-", "density": "kg/m^3",
     "payload_aero_load": "N", "parachute_aero_load": "N", "riser_tension": "N",
     "riser_length": "m", "canopy_size": "-", "parachute_mass": "kg", "L_cm": "m",
 }
@@ -60,7 +60,7 @@ def series(model: Model, t: np.ndarray, x: np.ndarray) -> dict[str, np.ndarray]:
     zero = np.zeros_like(t)
     for body, load in (("pay", loads.payload), ("par", loads.parachute)):
         out[f"alpha_{body}_deg"] = deg(load.alpha) if load is not None else zero
-        out[f"q_{body}"] = load.q if load is not None else zero
+        out[f"dynamic_pressure_{body}"] = load.q if load is not None else zero
     out["wake_factor"] = np.broadcast_to(loads.wake_factor, t.shape).astype(float)
     out["density"] = model.atmosphere.density(x[:, INDEX["x0"]])
     out["payload_aero_load"] = (np.linalg.norm(loads.payload.force, axis=-1)

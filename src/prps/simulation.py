@@ -57,7 +57,8 @@ def state_problem(t: float, x: np.ndarray) -> str | None:
 
 
 def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = None,
-             events: tuple[Event, ...] = (SPLASHDOWN,), with_series: bool = True) -> Result:
+             events: tuple[Event, ...] = (SPLASHDOWN,), with_series: bool = True,
+             progress=None) -> Result:
     """Integrate ``model`` from its initial state with the case's [simulation] settings.
 
     Parameters
@@ -67,6 +68,7 @@ def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = N
     x0 : override of the initial state.
     events : state events; by default splashdown (x0 = 0), which ends the run.
     with_series : compute the diagnostics (:mod:`prps.outputs`) over the run.
+    progress : optional callable of the simulated time, called now and then.
     """
     sim = model.case["simulation"]
     t_end = sim["t_end"] if t_end is None else t_end
@@ -74,16 +76,19 @@ def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = N
     breakpoints = model.breakpoints()
     if sim["integrator"] == "rk4":
         sol = integrate.rk4(model.rhs, x0, t_end, sim["dt"], events, breakpoints,
-                            check=state_problem)
+                            check=state_problem, progress=progress)
     else:
         sol = integrate.scipy_ivp(model.rhs, x0, t_end, sim["dt"], sim["integrator"],
                                   sim["rtol"], sim["atol"], events, breakpoints,
-                                  check=state_problem)
+                                  check=state_problem, progress=progress)
     t_last = sol.t[-1]
     events = [(n, te) for n, te in model.schedule.times.items() if te <= t_last] + sol.events
     events.sort(key=lambda e: e[1])
     result = Result(model.case.name, sol.t, sol.x, events, sol.status, sol.message, sol.nfev,
                     sol.wall_time)
     if with_series:
-        result.series = outputs.series(model, sol.t, sol.x)
+        ok = np.all(np.isfinite(sol.x), axis=1)  # a failed run's last state may be non-finite
+        result.series = outputs.series(model, sol.t[ok], sol.x[ok])
+        if not ok.all():
+            result.t, result.x = sol.t[ok], sol.x[ok]
     return result

@@ -32,6 +32,11 @@ def pressure_ratio(r_over_d: np.ndarray, z_over_d: np.ndarray, a: float, k: floa
     zs = np.where(behind, z, 1.0)
     d1, d2 = wake_constants(zs, a, k, m, n)
     r2 = np.asarray(r_over_d, dtype=float) ** 2
-    e = np.exp(d2 * r2)
-    ratio = 1.0 + (2.0 / r2) * (d1 / d2) * (1.0 - e + 0.25 * d1 * e * e - 0.25 * d1)
+    y = d2 * r2
+    # the bracket of Eq. 26 as -expm1(y) + (D1/4) expm1(2y): no cancellation as r -> 0, where
+    # the average tends to the centre-line value (1 - D1)^2
+    small = np.abs(y) < 1e-300
+    ys = np.where(small, 1.0, y)
+    ratio = 1.0 + 2.0 * d1 * (-np.expm1(ys) + 0.25 * d1 * np.expm1(2.0 * ys)) / ys
+    ratio = np.where(small, (1.0 - d1) ** 2, ratio)
     return np.where(behind, ratio, 1.0)

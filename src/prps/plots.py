@@ -1,0 +1,389 @@
+"""Figures of a finished run (the paper's Figs. 2-8), drawn from a ``prps run`` output folder.
+
+The folder holds ``timeseries.npz`` (one 1-D array per series of :data:`prps.outputs.UNITS`
+plus the raw states, all of one length) and ``summary.json`` (``case``, ``complete``, ``status``,
+``events`` [{name, t_s}], ``series_units`` {name: unit}, ...). :func:`plot_run` writes one PNG
+per figure:
+
+================================  ==========================================================
+``pitch.png``                     Figs. 2 and 5: pitch (and yaw, roll) of payload and parachute
+                                  w.r.t. N vs time
+``trajectories.png``              Fig. 3: CG altitude vs east, vs north, and the ground track
+``wind.png``                      Fig. 4: wind east and north components vs altitude
+``joint_angles.png``              Fig. 6: the five relative joint angles vs time
+``angle_of_attack.png``           Fig. 7: total angle of attack of payload and parachute
+``velocity_load.png``             Fig. 8: speed, riser tension and aerodynamic loads vs time
+================================  ==========================================================
+
+matplotlib is optional (``pip install 'prps[plot]'``): it is imported only when a figure is
+drawn, through the object-oriented API on an Agg canvas (no pyplot, no global backend switch,
+no display needed). Nothing in the physics imports this module.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+INSTALL_HINT = "plotting needs matplotlib: pip install 'prps[plot]'"
+
+FIGSIZE = (8.0, 5.0)  # in
+DPI = 120
+EVENT_FONTSIZE = 7
+PLANAR_DEG = 1e-9  # yaw and roll below this throughout: a planar run
+TITLE_CHARS = 76  # longer titles wrap before '(incomplete: ...)' (8 in wide at 12 pt)
+
+#: units assumed when summary.json's series_units does not name a series
+DEFAULT_UNITS: dict[str, str] = {
+    "t": "s", "O1_x": "m", "O3_x": "m", "x0": "m",
+    "O1_east": "m", "O1_north": "m", "O3_east": "m", "O3_north": "m",
+    "wind_east": "m/s", "wind_north": "m/s", "speed": "m/s", "descent_rate": "m/s",
+    "payload_aero_load": "N", "parachute_aero_load": "N", "riser_tension": "N",
+}
+
+BODIES = (("pay", "payload", "C0"), ("par", "parachute", "C3"))
+
+
+class RunFolderError(ValueError):
+    """A run output folder that is missing or cannot be read (the message says why)."""
+
+
+@dataclass
+class Run:
+    """What the figures need from an output folder."""
+
+    series: dict[str, np.ndarray]
+    case: str
+    complete: bool = True
+    status: str = "complete"
+    events: list[tuple[str, float]] = field(default_factory=list)
+    units: dict[str, str] = field(default_factory=dict)
+
+    def has(self, *names: str) -> bool:
+        return all(n in self.series for n in names)
+
+    def unit(self, name: str) -> str:
+        return self.units.get(name) or DEFAULT_UNITS.get(name, "deg" if name.endswith("_deg") else "-")
+
+    def title(self, what: str) -> str:
+        head = f"{self.case}: {what}"
+        if self.complete:
+            return head
+        tail = f"(incomplete: {self.status})"
+        return f"{head}\n{tail}" if len(head) + len(tail) > TITLE_CHARS else f"{head} {tail}"
+
+
+# -- reading ------------------------------------------------------------------------------------
+
+def _read_series(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise RunFolderError(f"no {path.name}")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            raw = {k: np.asarray(npz[k]) for k in npz.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise RunFolderError(f"{path.name} is not a readable .npz ({e})") from e
+    if "t" not in raw:
+        raise RunFolderError(f"{path.name} has no 't' series")
+    n = raw["t"].shape
+    if len(n) != 1 or n[0] == 0:
+        raise RunFolderError(f"{path.name}: 't' must be a non-empty 1-D array, got shape {n}")
+    out = {}
+    for k, v in raw.items():
+        if v.shape != n or v.dtype.kind not in "biuf":
+            raise RunFolderError(f"{path.name}: series '{k}' has shape {v.shape} and dtype {v.dtype}, "
+                                 f"expected numeric of shape {n} like 't'")
+        out[k] = v.astype(float)
+    return out
+
+
+def _read_summary(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise RunFolderError(f"no {path.name}")
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise RunFolderError(f"{path.name} is not valid JSON ({e})") from e
+    if not isinstance(summary, dict):
+        raise RunFolderError(f"{path.name} is not a JSON object")
+    return summary
+
+
+def _events(summary: dict[str, Any], source: str) -> list[tuple[str, float]]:
+    events = summary.get("events", [])
+    try:
+        out = [(str(e["name"]), float(e["t_s"])) for e in events]
+    except (TypeError, KeyError, ValueError) as e:
+        raise RunFolderError(f"{source}: 'events' must be a list of {{name, t_s}} ({e!r})") from e
+    return sorted(out, key=lambda e: e[1])
+
+
+def load_run(outdir: str | Path) -> Run:
+    """Read an output folder of ``prps run``; raises :class:`RunFolderError` saying what is wrong."""
+    outdir = Path(outdir)
+    if not outdir.is_dir():
+        raise RunFolderError("no such folder" if not outdir.exists() else "not a folder")
+    series = _read_series(outdir / "timeseries.npz")
+    summary = _read_summary(outdir / "summary.json")
+    units = summary.get("series_units") or {}
+    if not isinstance(units, dict):
+        raise RunFolderError("summary.json: 'series_units' must be an object {name: unit}")
+    return Run(series=series, case=str(summary.get("case") or outdir.name),
+               complete=bool(summary.get("complete", True)), status=str(summary.get("status", "unknown")),
+               events=_events(summary, "summary.json"), units={str(k): str(v) for k, v in units.items()})
+
+
+# -- matplotlib ---------------------------------------------------------------------------------
+
+def _matplotlib():
+    """(Figure, FigureCanvasAgg), imported on first use; ImportError with the install hint."""
+    try:
+        import matplotlib  # noqa: F401  (first, so a blocked top-level package is seen)
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as e:
+        raise ImportError(INSTALL_HINT) from e
+    return Figure, FigureCanvasAgg
+
+
+def _new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = FIGSIZE, **kw):
+    Figure, FigureCanvasAgg = _matplotlib()
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    for ax in axes.flat:
+        ax.grid(True, lw=0.4, alpha=0.5)
+    return fig, list(axes.flat)
+
+
+def _label(what: str, unit: str) -> str:
+    return f"{what} [{unit}]"
+
+
+def _plot_time(ax, run: Run, curves, scale: float = 1.0) -> int:
+    """Plot (name, label, style-dict) curves vs t; returns how many were drawn."""
+    t = run.series["t"]
+    drawn = 0
+    for name, label, style in curves:
+        if name in run.series:
+            ax.plot(t, run.series[name] * scale, label=label, **{"lw": 1.2, **style})
+            drawn += 1
+    if drawn:
+        ax.legend(fontsize=8, loc="best")
+    if t[-1] > t[0]:
+        ax.set_xlim(t[0], t[-1])
+    return drawn
+
+
+def _mark_events(axes, run: Run) -> None:
+    """Dashed vertical lines at the events on every time axis; names on the first, staggered."""
+    t = run.series["t"]
+    events = [(n, te) for n, te in run.events if t[0] <= te <= t[-1]]
+    if not events:
+        return
+    for ax in axes:
+        for _, te in events:
+            ax.axvline(te, ls="--", lw=0.8, color="0.45", zorder=1)
+    ax = axes[0]
+    fig = ax.figure
+    renderer = fig.canvas.get_renderer()
+    fig.get_layout_engine().execute(fig)  # final axes sizes before measuring labels
+    placed: list = []  # window extents of labels already drawn
+    span = (t[-1] - t[0]) or 1.0
+    for name, te in events:
+        right = (te - t[0]) / span > 0.75
+        for level in range(len(events)):
+            txt = ax.text(te, 0.98 - 0.075 * level, f" {name} " if not right else f"{name} ",
+                          transform=ax.get_xaxis_transform(), fontsize=EVENT_FONTSIZE,
+                          ha="right" if right else "left", va="top", color="0.25", zorder=5,
+                          bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.6})
+            txt.set_in_layout(False)
+            box = txt.get_window_extent(renderer)
+            if not any(box.overlaps(b) for b in placed) or level == len(events) - 1:
+                placed.append(box)
+                break
+            txt.remove()
+
+
+def _finish(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+# -- figures ------------------------------------------------------------------------------------
+
+def fig_pitch(run: Run):
+    """Figs. 2 and 5: pitch of payload and parachute w.r.t. N; yaw and roll below unless planar."""
+    pitch = [(f"theta_{b}_N_deg", f"{lab} pitch", {"color": c}) for b, lab, c in BODIES]
+    rest = [(f"{a}_{b}_N_deg", f"{lab} {w}", {"color": c, "ls": ls})
+            for b, lab, c in BODIES for a, w, ls in (("psi", "yaw", "-"), ("phi", "roll", ":"))]
+    # a planar run (all yaw and roll zero, as the validation case, Fig. 2) gets the pitch panel only
+    two = any(n in run.series and np.nanmax(np.abs(run.series[n])) > PLANAR_DEG for n, _, _ in rest)
+    fig, axes = _new_figure(2 if two else 1, 1, (8.0, 6.5) if two else FIGSIZE, sharex=True)
+    drawn = _plot_time(axes[0], run, pitch) + (_plot_time(axes[1], run, rest) if two else 0)
+    if not drawn:
+        return None
+    axes[0].set_ylabel(_label("pitch w.r.t. N", run.unit("theta_pay_N_deg")))
+    if two:
+        axes[1].set_ylabel(_label("yaw, roll w.r.t. N", run.unit("psi_pay_N_deg")))
+    axes[-1].set_xlabel(_label("time", run.unit("t")))
+    fig.suptitle(run.title("pitch of payload and parachute w.r.t. inertial frame N"))
+    _mark_events(axes, run)
+    return fig
+
+
+def fig_trajectories(run: Run):
+    """Fig. 3: mass-centre trajectories: altitude vs east, altitude vs north, ground track."""
+    pts = [(p, lab, c) for p, lab, c in (("O1", "payload", "C0"), ("O3", "parachute", "C3"))
+           if run.has(f"{p}_east", f"{p}_north")]
+    if not pts:
+        return None
+    fig, axes = _new_figure(1, 3, (13.0, 5.0))
+    s = run.series
+    for p, lab, c in pts:
+        e, n = s[f"{p}_east"], s[f"{p}_north"]
+        for ax, h in ((axes[0], e), (axes[1], n)):
+            if f"{p}_x" in s:
+                ax.plot(h, s[f"{p}_x"], color=c, lw=1.2, label=lab)
+                ax.plot(h[0], s[f"{p}_x"][0], "o", color=c, ms=4)
+        axes[2].plot(e, n, color=c, lw=1.2, label=lab)
+        axes[2].plot(e[0], n[0], "o", color=c, ms=4)
+    alt = _label("altitude", run.unit("O1_x"))
+    axes[0].set(xlabel=_label("east", run.unit("O1_east")), ylabel=alt, title="altitude vs east")
+    axes[1].set(xlabel=_label("north", run.unit("O1_north")), ylabel=alt, title="altitude vs north")
+    axes[2].set(xlabel=_label("east", run.unit("O1_east")), ylabel=_label("north", run.unit("O1_north")),
+                title="ground track (o: start)")
+    axes[2].set_aspect("equal", adjustable="datalim")
+    for ax in axes:
+        ax.legend(fontsize=8, loc="best")
+        ax.title.set_fontsize(10)
+    fig.suptitle(run.title("trajectories of payload and parachute mass centres"))
+    return fig
+
+
+def fig_wind(run: Run):
+    """Fig. 4: wind east and north components at the payload vs altitude."""
+    alt_key = "O1_x" if "O1_x" in run.series else "x0" if "x0" in run.series else None
+    comps = [(k, lab) for k, lab in (("wind_east", "east (zonal)"), ("wind_north", "north (meridional)"))
+             if k in run.series]
+    if alt_key is None or not comps:
+        return None
+    fig, (ax,) = _new_figure()
+    for (k, lab), c in zip(comps, ("C1", "C2"), strict=False):
+        ax.plot(run.series[k], run.series[alt_key], color=c, lw=1.4, label=lab)
+    ax.axvline(0.0, color="0.3", lw=0.6)
+    ax.set(xlabel=_label("wind component", run.unit(comps[0][0])),
+           ylabel=_label("altitude of payload", run.unit(alt_key)))
+    ax.legend(fontsize=8, loc="best")
+    fig.suptitle(run.title("wind at the payload vs altitude"))
+    return fig
+
+
+def fig_joint_angles(run: Run):
+    """Fig. 6: relative joint angles, riser w.r.t. payload and parachute w.r.t. riser."""
+    riser = [("theta_riser_deg", "riser θ", {"color": "C0"}),
+             ("psi_riser_deg", "riser ψ", {"color": "C1"})]
+    chute = [("theta_par_deg", "parachute θ", {"color": "C2"}),
+             ("phi_par_deg", "parachute φ", {"color": "C3"}),
+             ("psi_par_deg", "parachute ψ", {"color": "C4"})]
+    fig, axes = _new_figure(2, 1, (8.0, 6.5), sharex=True)
+    if not _plot_time(axes[0], run, riser) + _plot_time(axes[1], run, chute):
+        return None
+    axes[0].set_ylabel(_label("riser w.r.t. payload", run.unit("theta_riser_deg")))
+    axes[1].set_ylabel(_label("parachute w.r.t. riser", run.unit("theta_par_deg")))
+    axes[1].set_xlabel(_label("time", run.unit("t")))
+    fig.suptitle(run.title("relative joint angles"))
+    _mark_events(axes, run)
+    return fig
+
+
+def fig_angle_of_attack(run: Run):
+    """Fig. 7: total angle of attack of payload and parachute."""
+    curves = [(f"alpha_{b}_deg", lab, {"color": c}) for b, lab, c in BODIES]
+    fig, (ax,) = _new_figure()
+    if not _plot_time(ax, run, curves):
+        return None
+    ax.set(xlabel=_label("time", run.unit("t")),
+           ylabel=_label("total angle of attack", run.unit("alpha_pay_deg")))
+    fig.suptitle(run.title("total angle of attack of payload and parachute"))
+    _mark_events([ax], run)
+    return fig
+
+
+def _kilo(unit: str) -> tuple[float, str]:
+    return (1e-3, "kN") if unit == "N" else (1.0, unit)
+
+
+def fig_velocity_load(run: Run):
+    """Fig. 8: speed (and descent rate) above; riser tension and aerodynamic loads [kN] below."""
+    vel = [("speed", "speed", {"color": "C0"}), ("descent_rate", "descent rate", {"color": "C0", "ls": ":"})]
+    loads = [("riser_tension", "riser tension", {"color": "C3"}),
+             ("payload_aero_load", "payload aerodynamic load", {"color": "C2"}),
+             ("parachute_aero_load", "parachute aerodynamic load", {"color": "C1", "ls": "--", "lw": 0.9})]
+    scale, kunit = _kilo(run.unit("riser_tension"))
+    fig, axes = _new_figure(2, 1, (8.0, 6.5), sharex=True)
+    if not _plot_time(axes[0], run, vel) + _plot_time(axes[1], run, loads, scale):
+        return None
+    axes[0].set_ylabel(_label("velocity", run.unit("speed")))
+    axes[1].set_ylabel(_label("load", kunit))
+    axes[1].set_xlabel(_label("time", run.unit("t")))
+    fig.suptitle(run.title("velocity and aerodynamic load"))
+    _mark_events(axes, run)
+    return fig
+
+
+#: file name -> figure function (in the paper's order)
+FIGURES = {
+    "pitch.png": fig_pitch,
+    "trajectories.png": fig_trajectories,
+    "wind.png": fig_wind,
+    "joint_angles.png": fig_joint_angles,
+    "angle_of_attack.png": fig_angle_of_attack,
+    "velocity_load.png": fig_velocity_load,
+}
+
+
+def plot_run(outdir: str | Path, figdir: str | Path | None = None) -> list[Path]:
+    """Write the figures of a run output folder as PNGs; returns the paths written.
+
+    Parameters
+    ----------
+    outdir : folder written by ``prps run`` (``timeseries.npz``, ``summary.json``).
+    figdir : where to write; default ``outdir/figures`` (created if needed).
+
+    A figure whose series are all missing is skipped (not in the returned list); missing curves
+    within a figure are left out. Raises :class:`RunFolderError` for an unreadable folder and
+    ImportError (with the install hint) without matplotlib.
+    """
+    _matplotlib()
+    run = load_run(outdir)
+    figdir = Path(outdir) / "figures" if figdir is None else Path(figdir)
+    figdir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, make in FIGURES.items():
+        fig = make(run)
+        if fig is not None:
+            written.append(_finish(fig, figdir / name))
+    return written
+
+
+def main_plot(outdir: str | Path, figdir: str | Path | None = None) -> int:
+    """CLI entry: plot a run folder, print the paths; 2 with one ``error:`` line on failure."""
+    try:
+        paths = plot_run(outdir, figdir)
+    except ImportError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (RunFolderError, OSError) as e:
+        reason = " ".join(str(e).split())  # one line
+        print(f"error: {outdir}: {reason}", file=sys.stderr)
+        return 2
+    for p in paths:
+        print(p)
+    return 0

@@ -1,0 +1,200 @@
+"""Tests of :mod:`prps.inflation` (deployment, inflation and reefing laws of time).
+
+References: Knacke, *Parachute Recovery Systems Design Manual* (NWC TP 6575, DTIC ADA247666),
+drag-area growth C_D S(t) = C_D S_0 + (C_D S_1 - C_D S_0) (t / t_f)^n, written out here; the
+smoothstep 3 tau^2 - 2 tau^3 that the module's docstring names for the deployed fraction;
+central finite differences for every rate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from prps.inflation import Schedule
+
+TS, TI, TCUT, TDIS, AR, PS = 1.28, 0.63, 7.0, 1.4, 0.45, 0.05
+
+
+def schedule(n=1.0):
+    return Schedule(True, t_stretch=TS, t_inflation=TI, t_reef_cut_delay=TCUT, t_disreef=TDIS,
+                    reefed_area=AR, packed_size=PS, exponent=n, alignment_frequency=10,
+                    alignment_damping_ratio=1)
+
+
+# Event times, by hand from the phase durations (cutters start at line stretch).
+T_LS = TS
+T_REEFED = TS + TI
+T_CUT = TS + TCUT
+T_OPEN = TS + TCUT + TDIS
+
+
+def knacke(t, t0, tf, a0, a1, n):
+    """Knacke's law and its two time derivatives, A0 + (A1 - A0) tau^n, tau = (t - t0)/tf."""
+    tau = (t - t0) / tf
+    d = a1 - a0
+    return (a0 + d * tau**n, d * n * tau ** (n - 1) / tf,
+            d * n * (n - 1) * tau ** (n - 2) / tf**2 if n != 1 else 0.0)
+
+
+def expected_area(t, n):
+    if t < T_LS:
+        return (PS**2, 0.0, 0.0)
+    if t < T_REEFED:
+        return knacke(t, T_LS, TI, PS**2, AR, n)
+    if t < T_CUT:
+        return (AR, 0.0, 0.0)
+    if t < T_OPEN:
+        return knacke(t, T_CUT, TDIS, AR, 1.0, n)
+    return (1.0, 0.0, 0.0)
+
+
+def test_times_and_ordering():
+    s = schedule()
+    times = s.times
+    assert list(times) == ["line_stretch", "reefed_open", "reef_cut", "full_open"]
+    assert times["line_stretch"] == pytest.approx(T_LS, abs=1e-12)
+    assert times["reefed_open"] == pytest.approx(T_REEFED, abs=1e-12)
+    assert times["reef_cut"] == pytest.approx(T_CUT, abs=1e-12)
+    assert times["full_open"] == pytest.approx(T_OPEN, abs=1e-12)
+    vals = list(times.values())
+    assert all(a <= b for a, b in zip(vals, vals[1:], strict=False))
+    assert s.breakpoints() == tuple(sorted(vals)) == tuple(vals)
+
+
+def test_deployed_fraction():
+    # Smoothstep from 0 to 1 over t_stretch: monotone, zero rate at both ends, symmetric
+    # about the middle (f(T/2) = 1/2), 1 with zero rates from line stretch on.
+    s = schedule()
+    t = np.linspace(0.0, TS, 2001)
+    f = s.deployed(t)
+    assert f.v[0] == 0.0 and f.v[-1] == pytest.approx(1.0, abs=1e-15)
+    assert np.all(np.diff(f.v) >= 0.0)
+    assert np.all(f.d >= 0.0)
+    assert s.deployed(0.0).d == 0.0 and abs(s.deployed(TS).d) < 1e-15
+    assert abs(s.deployed(TS - 1e-9).d) < 1e-8  # rate -> 0 approaching line stretch (~6e-9/T^2)
+    assert float(s.deployed(TS / 2).v) == pytest.approx(0.5, abs=1e-15)
+    for tt in (TS, TS + 0.1, 5.0, 20.0):
+        j = s.deployed(tt)
+        assert (float(j.v), float(j.d), float(j.dd)) == (1.0, 0.0, 0.0)
+    # smoothstep by hand at a few interior points
+    for tt in (0.1, 0.5, 1.0):
+        tau = tt / TS
+        j = s.deployed(tt)
+        assert float(j.v) == pytest.approx(3 * tau**2 - 2 * tau**3, rel=1e-14)
+        assert float(j.d) == pytest.approx(6 * tau * (1 - tau) / TS, rel=1e-14)
+        assert float(j.dd) == pytest.approx((6 - 12 * tau) / TS**2, rel=1e-14)
+
+
+def test_deploying_flag():
+    s = schedule()
+    np.testing.assert_array_equal(s.deploying(np.array([0.0, 1.0, TS, 3.0])),
+                                  [True, True, False, False])
+
+
+# Interior points of each phase (at least 0.02 s from a breakpoint, more than the FD steps).
+INTERIOR = {0: (0.05, 0.6, 1.2), 1: (1.31, 1.5, 1.88), 2: (2.0, 5.0, 8.2),
+            3: (8.31, 9.0, 9.65), 4: (9.7, 15.0, 100.0)}
+
+
+@pytest.mark.parametrize("n", [1.0, 2.0, 3.0])
+def test_area_follows_each_phase_law(n):
+    # Against the hand-written laws above: packed_size^2 while deploying, Knacke in inflation and
+    # disreef, constant while reefed, 1 when open. Same formulas in double precision: 1e-12.
+    s = schedule(n)
+    for phase, ts in INTERIOR.items():
+        for t in ts:
+            j = s.area(t)
+            want = expected_area(t, n)
+            assert int(s.phase(t)) == phase
+            assert (j.v, j.d, j.dd) == pytest.approx(want, rel=1e-12, abs=1e-12)
+    assert s.area(0.0).v == pytest.approx(PS**2, rel=1e-15)
+    assert s.area(50.0).v == 1.0
+
+
+@pytest.mark.parametrize("n", [1.0, 2.0, 3.0])
+def test_area_continuous_at_breakpoints(n):
+    # Across each breakpoint the value must not jump: with |dA/dt| <= n (1 - PS^2) / min(TI,
+    # TDIS) < 5 per s, a +-1e-9 s step moves A by < 1e-8; tolerance 1e-8.
+    s = schedule(n)
+    for tb in s.breakpoints():
+        lo, hi = s.area(tb - 1e-9).v, s.area(tb + 1e-9).v
+        assert abs(hi - lo) < 1e-8
+        assert abs(s.area(tb).v - lo) < 1e-8
+    for tb, a in ((T_LS, PS**2), (T_REEFED, AR), (T_CUT, AR), (T_OPEN, 1.0)):
+        assert s.area(tb).v == pytest.approx(a, abs=1e-12)
+
+
+@pytest.mark.parametrize("n", [1.0, 2.0, 3.0])
+@pytest.mark.parametrize("what", ["area", "size", "deployed"])
+def test_rates_match_central_differences(n, what):
+    # Central differences within each phase: dt = 1e-5 s for the first rate (truncation
+    # dt^2 |f'''|/6 < 1e-7 even for size just after line stretch, where sqrt(A) has
+    # |f'''| ~ 1e3 s^-3; roundoff 1e-16/dt ~ 1e-11). The second rate by Richardson
+    # extrapolation of second differences at dt = 1e-4 and 5e-5 s (truncation O(dt^4 f^(6)),
+    # < 1e-8 there; roundoff ~ 2e-16 / (5e-5)^2 ~ 1e-7). Tolerance 1e-6 absolute plus 1e-6
+    # relative: above both, far below any error in a law (O(1)). Points stay >= 0.02 s from
+    # breakpoints.
+    s = schedule(n)
+    fn = getattr(s, what)
+    d1, d2 = 1e-5, 1e-4
+    for ts in INTERIOR.values():
+        for t in ts:
+            j = fn(t)
+            v = lambda x: float(fn(x).v)  # noqa: E731
+            fd1 = (v(t + d1) - v(t - d1)) / (2 * d1)
+            D = lambda h, v=v, t=t: (v(t + h) - 2 * v(t) + v(t - h)) / h**2  # noqa: E731
+            fd2 = (4 * D(d2 / 2) - D(d2)) / 3
+            assert float(j.d) == pytest.approx(fd1, rel=1e-6, abs=1e-6), (what, t)
+            assert float(j.dd) == pytest.approx(fd2, rel=1e-6, abs=1e-6), (what, t)
+
+
+def test_size_is_sqrt_area():
+    s = schedule(2.0)
+    t = np.concatenate([v for v in map(np.array, INTERIOR.values())])
+    np.testing.assert_allclose(s.size(t).v, np.sqrt(s.area(t).v), rtol=1e-15)
+    assert float(s.size(0.0).v) == pytest.approx(PS, rel=1e-15)
+    assert float(s.size(T_REEFED + 0.1).v) == pytest.approx(np.sqrt(AR), rel=1e-15)
+    assert float(s.size(50.0).v) == 1.0
+
+
+def test_phase_indices():
+    # 0 deploying, 1 inflating, 2 reefed, 3 disreefing, 4 open; each event starts its phase.
+    s = schedule()
+    cases = [(0.0, 0), (1.0, 0), (T_LS, 1), (1.5, 1), (T_REEFED, 2), (5.0, 2), (T_CUT, 3),
+             (9.0, 3), (T_OPEN, 4), (1e3, 4)]
+    for t, k in cases:
+        assert int(s.phase(t)) == k, t
+    t = np.array([c[0] for c in cases])
+    np.testing.assert_array_equal(s.phase(t), [c[1] for c in cases])
+
+
+@pytest.mark.parametrize("shape", [(17,), (3, 5)])
+def test_arrays_of_times_equal_scalar_calls(shape):
+    rng = np.random.default_rng(7)
+    s = schedule(3.0)
+    t = rng.uniform(0.0, 12.0, shape)
+    t.flat[0] = T_LS  # a breakpoint among them
+    for name in ("area", "size", "deployed"):
+        ja = getattr(s, name)(t)
+        for idx in np.ndindex(shape):
+            js = getattr(s, name)(float(t[idx]))
+            for a, b in ((ja.v, js.v), (ja.d, js.d), (ja.dd, js.dd)):
+                assert np.broadcast_to(a, shape)[idx] == pytest.approx(float(b), rel=1e-15,
+                                                                       abs=1e-300)
+    assert s.phase(t).shape == shape
+    scalar = s.area(3.0)
+    assert isinstance(scalar.v, float) and isinstance(scalar.d, float)
+
+
+def test_disabled_schedule_is_open_throughout():
+    s = Schedule()
+    t = np.array([-1.0, 0.0, 0.5, 10.0, 1e4])
+    for name in ("area", "size", "deployed"):
+        for tt in (0.0, 3.0, t):
+            j = getattr(s, name)(tt)
+            assert np.all(np.asarray(j.v) == 1.0)
+            assert np.all(np.asarray(j.d) == 0.0) and np.all(np.asarray(j.dd) == 0.0)
+    np.testing.assert_array_equal(s.phase(t), 4)
+    assert not np.any(s.deploying(t))
+    assert s.times == {} and s.breakpoints() == ()

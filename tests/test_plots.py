@@ -1,0 +1,269 @@
+"""Figures from a run output folder (prps.plots): written, valid PNGs, tolerant of missing series,
+honest about incomplete runs, and clean failures (one stderr line) for bad folders or no matplotlib.
+
+The folder is synthetic (smooth made-up series shaped like an end-to-end run), so these tests
+check the plotting, not the physics."""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from prps import plots
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+MIN_PNG_BYTES = 10_000  # a blank 960x600 canvas compresses to ~5 kB; real axes+curves are 30+ kB
+NAMES = ("pitch.png", "trajectories.png", "wind.png", "joint_angles.png", "angle_of_attack.png",
+         "velocity_load.png")
+EVENTS = [("line_stretch", 1.28), ("reefed_open", 1.91), ("reef_cut", 8.28), ("full_open", 9.68),
+          ("splashdown", 120.0)]
+
+
+def fake_series(n: int = 2400, t_end: float = 120.0) -> dict[str, np.ndarray]:
+    """Smooth series with the names and rough magnitudes of an end-to-end run."""
+    t = np.linspace(0.0, t_end, n)
+    decay = np.exp(-t / 30.0)
+    swing = 20.0 * decay * np.sin(2 * np.pi * t / 9.0)
+    alt = 1800.0 - 15.0 * t - 45.0 * (1 - decay)
+    east, north = 4.0 * t + 30 * (1 - decay), 0.5 * t + 3 * np.sin(t / 10)
+    s = {"t": t, "phase": np.searchsorted([1.28, 1.91, 8.28, 9.68], t, side="right").astype(float)}
+    for k, b in enumerate(("pay", "par")):
+        s[f"theta_{b}_N_deg"] = swing * (1.0 + 0.3 * k)
+        s[f"psi_{b}_N_deg"] = 2.0 + 3.0 * decay * np.cos(t / 4 + k)
+        s[f"phi_{b}_N_deg"] = 5.0 * decay * np.sin(t / 3 + k)
+        s[f"alpha_{b}_deg"] = np.abs(swing) * (0.8 + 0.4 * k) + 1.0
+        s[f"q_{b}"] = 0.5 * 1.1 * (20 + 40 * decay) ** 2
+    for k, name in enumerate(("theta_riser", "psi_riser", "theta_par", "phi_par", "psi_par")):
+        s[f"{name}_deg"] = swing * (0.9 - 0.2 * k) + k
+    for p, off in (("O1", 0.0), ("O3", 110.0)):
+        s[f"{p}_x"] = alt + off
+        s[f"{p}_east"], s[f"{p}_north"] = east + 0.05 * off * decay, north
+        s[f"{p}_y"], s[f"{p}_z"] = s[f"{p}_east"], s[f"{p}_north"]
+    s["wind_east"] = 8.0 + 6.0 * np.sin(alt / 400.0)
+    s["wind_north"] = 1.5 * np.cos(alt / 300.0)
+    s["speed"] = 20.0 + 40.0 * decay
+    s["descent_rate"] = 0.95 * s["speed"]
+    s["riser_tension"] = 4e5 * (t / 2) * np.exp(-t / 2) + 3e5 * decay
+    s["payload_aero_load"] = 0.1 * s["riser_tension"]
+    s["parachute_aero_load"] = 1.05 * s["riser_tension"]
+    s["density"] = 1.225 * np.exp(-alt / 8500.0)
+    s["wake_factor"] = np.ones_like(t)
+    s["riser_length"] = np.full_like(t, 20.1)
+    s["canopy_size"] = np.clip(t / 10.0, 0, 1)
+    s["parachute_mass"] = np.full_like(t, 2210.991)
+    s["L_cm"] = np.full_like(t, 80.0)
+    s["x0"] = alt
+    return s
+
+
+def write_run(folder: Path, series: dict[str, np.ndarray] | None = None, **summary) -> Path:
+    """A folder like ``prps run`` writes: timeseries.npz and summary.json."""
+    folder.mkdir(parents=True, exist_ok=True)
+    series = fake_series() if series is None else series
+    np.savez(folder / "timeseries.npz", **series)
+    doc = {"case": "synthetic_end_to_end", "complete": True, "status": "complete", "message": "",
+           "events": [{"name": n, "t_s": te} for n, te in EVENTS],
+           "series_units": {k: ("deg" if k.endswith("_deg") else "N" if "load" in k or "tension" in k
+                                else "m/s" if k in ("speed", "descent_rate") or k.startswith("wind")
+                                else "s" if k == "t" else "m") for k in series}}
+    doc.update(summary)
+    (folder / "summary.json").write_text(json.dumps(doc))
+    return folder
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """(width, height) in pixels from the IHDR chunk."""
+    head = path.read_bytes()[:24]
+    assert head[:8] == PNG_MAGIC, f"{path.name} is not a PNG"
+    return struct.unpack(">II", head[16:24])
+
+
+@pytest.fixture
+def run_dir(tmp_path):
+    return write_run(tmp_path / "run")
+
+
+@pytest.fixture
+def mpl():
+    return pytest.importorskip("matplotlib")
+
+
+def test_plot_run_writes_every_figure_as_a_png(mpl, run_dir):
+    paths = plots.plot_run(run_dir)
+    assert [p.name for p in paths] == list(NAMES)
+    for p in paths:
+        assert p.parent == run_dir / "figures"
+        assert p.read_bytes()[:8] == PNG_MAGIC, p.name
+        assert p.stat().st_size > MIN_PNG_BYTES, f"{p.name} is only {p.stat().st_size} bytes"
+        w, h = png_size(p)
+        assert 800 <= w <= 1700 and 500 <= h <= 900, f"{p.name} is {w}x{h} px"
+    assert png_size(run_dir / "figures" / "angle_of_attack.png") == (960, 600)  # 8x5 in at 120 dpi
+
+
+def test_plot_run_into_a_given_folder(mpl, run_dir, tmp_path):
+    paths = plots.plot_run(run_dir, figdir=tmp_path / "figs" / "deep")
+    assert {p.name for p in (tmp_path / "figs" / "deep").iterdir()} == set(NAMES)
+    assert len(paths) == len(NAMES) and not (run_dir / "figures").exists()
+
+
+def test_missing_series_skip_curves_and_empty_figures(mpl, tmp_path):
+    s = fake_series()
+    for k in ("wind_east", "wind_north", "O3_east", "O3_north", "alpha_par_deg", "payload_aero_load",
+              "psi_pay_N_deg", "phi_pay_N_deg", "psi_par_N_deg", "phi_par_N_deg"):
+        del s[k]
+    run = plots.load_run(write_run(tmp_path / "run", s))
+    paths = plots.plot_run(tmp_path / "run")
+    assert "wind.png" not in {p.name for p in paths}  # nothing to draw: skipped, not blank
+    assert {p.name for p in paths} == set(NAMES) - {"wind.png"}
+    fig = plots.fig_angle_of_attack(run)
+    assert [ln.get_label() for ln in fig.axes[0].get_legend().get_lines()] == ["payload"]
+    assert len(plots.fig_pitch(run).axes) == 1  # no yaw/roll panel without those series
+
+
+def test_planar_run_has_no_yaw_roll_panel(mpl, tmp_path):
+    s = fake_series()
+    for k in ("psi_pay_N_deg", "phi_pay_N_deg", "psi_par_N_deg", "phi_par_N_deg"):
+        s[k] = np.zeros_like(s["t"])
+    assert len(plots.fig_pitch(plots.load_run(write_run(tmp_path / "run", s))).axes) == 1  # as Fig. 2
+    s["phi_par_N_deg"][100] = 0.01
+    assert len(plots.fig_pitch(plots.load_run(write_run(tmp_path / "run", s))).axes) == 2
+
+
+def test_only_time_is_required(mpl, tmp_path):
+    write_run(tmp_path / "run", {"t": np.linspace(0, 1, 5)})
+    assert plots.plot_run(tmp_path / "run") == []
+
+
+def test_a_single_sample_still_plots(mpl, tmp_path):
+    s = {k: v[:1] for k, v in fake_series().items()}
+    write_run(tmp_path / "run", s, events=[{"name": "start", "t_s": 0.0}, {"name": "later", "t_s": 5.0}])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert [p.name for p in plots.plot_run(tmp_path / "run")] == list(NAMES)
+
+
+def test_titles_name_the_case_and_an_incomplete_run(mpl, tmp_path):
+    run = plots.load_run(write_run(tmp_path / "run", complete=False, status="failed"))
+    for make in plots.FIGURES.values():
+        title = make(run).get_suptitle()
+        assert title.startswith("synthetic_end_to_end: ") and title.endswith("(incomplete: failed)")
+    done = plots.load_run(write_run(tmp_path / "ok"))
+    assert "incomplete" not in plots.fig_pitch(done).get_suptitle()
+
+
+def test_events_are_dashed_lines_with_names_on_time_plots(mpl, run_dir):
+    run = plots.load_run(run_dir)
+    for make in (plots.fig_pitch, plots.fig_joint_angles, plots.fig_angle_of_attack,
+                 plots.fig_velocity_load):
+        fig = make(run)
+        for ax in fig.axes:
+            dashed = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_linestyle() == "--"
+                      and ln.get_label().startswith("_")]
+            assert dashed == pytest.approx([te for _, te in EVENTS])
+        assert sorted(t.get_text().strip() for t in fig.axes[0].texts) == sorted(n for n, _ in EVENTS)
+
+
+def test_every_axis_has_a_unit(mpl, run_dir):
+    run = plots.load_run(run_dir)
+    for name, make in plots.FIGURES.items():
+        for ax in make(run).axes:
+            for label in (ax.get_xlabel(), ax.get_ylabel()):
+                if label:  # shared-x upper panels carry no x label
+                    assert label.endswith("]") and "[" in label, f"{name}: {label!r}"
+            assert ax.get_ylabel(), f"{name}: unlabelled y axis"
+        assert make(run).axes[-1].get_xlabel(), f"{name}: unlabelled x axis"
+
+
+def test_loads_are_in_kilonewton(mpl, run_dir):
+    fig = plots.fig_velocity_load(plots.load_run(run_dir))
+    ax = fig.axes[1]
+    assert ax.get_ylabel() == "load [kN]"
+    tension = next(ln for ln in ax.get_lines() if ln.get_label() == "riser tension")
+    assert np.max(tension.get_ydata()) == pytest.approx(np.max(fake_series()["riser_tension"]) / 1e3)
+
+
+def test_main_plot_prints_the_paths(mpl, run_dir, capsys):
+    assert plots.main_plot(run_dir) == 0
+    out, err = capsys.readouterr()
+    assert [Path(line).name for line in out.splitlines()] == list(NAMES) and err == ""
+
+
+def _bad_npz(folder: Path) -> None:
+    (folder / "timeseries.npz").write_bytes(b"not a zip file\nat all")
+
+
+def _ragged(folder: Path) -> None:
+    np.savez(folder / "timeseries.npz", t=np.arange(5.0), speed=np.arange(4.0))
+
+
+def _no_t(folder: Path) -> None:
+    np.savez(folder / "timeseries.npz", speed=np.arange(4.0))
+
+
+def _bad_json(folder: Path) -> None:
+    (folder / "summary.json").write_text("{case: ")
+
+
+def _bad_events(folder: Path) -> None:
+    (folder / "summary.json").write_text(json.dumps({"case": "x", "events": [{"name": "a"}]}))
+
+
+@pytest.mark.parametrize(("spoil", "reason"), [
+    (lambda f: (f / "timeseries.npz").unlink(), "no timeseries.npz"),
+    (lambda f: (f / "summary.json").unlink(), "no summary.json"),
+    (_bad_npz, "timeseries.npz is not a readable .npz"),
+    (_ragged, "series 'speed' has shape (4,)"),
+    (_no_t, "timeseries.npz has no 't' series"),
+    (_bad_json, "summary.json is not valid JSON"),
+    (_bad_events, "'events' must be a list of {name, t_s}"),
+])
+def test_main_plot_bad_folder_is_one_error_line(mpl, run_dir, capsys, spoil, reason):
+    spoil(run_dir)
+    assert plots.main_plot(run_dir) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.splitlines()) == 1, err
+    assert err.startswith(f"error: {run_dir}: ") and reason in err, err
+
+
+def test_main_plot_missing_folder(mpl, tmp_path, capsys):
+    missing = tmp_path / "no_such_run"
+    assert plots.main_plot(missing) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err == f"error: {missing}: no such folder\n"
+    with pytest.raises(plots.RunFolderError, match="no such folder"):
+        plots.plot_run(missing)
+
+
+def test_without_matplotlib_import_works_and_plotting_says_how_to_install(monkeypatch, run_dir, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    monkeypatch.delitem(sys.modules, "prps.plots", raising=False)
+    import importlib
+
+    fresh = importlib.import_module("prps.plots")  # module import needs no matplotlib
+    assert fresh is not plots
+    with pytest.raises(ImportError) as info:
+        fresh.plot_run(run_dir)
+    assert str(info.value) == "plotting needs matplotlib: pip install 'prps[plot]'"
+    assert fresh.main_plot(run_dir) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err == "error: plotting needs matplotlib: pip install 'prps[plot]'\n"
+    assert not (run_dir / "figures").exists()
+
+
+def test_neither_prps_nor_prps_plots_import_matplotlib():
+    code = ("import sys, prps, prps.simulation, prps.outputs, prps.cli\n"
+            "assert 'prps.plots' not in sys.modules, 'the physics imports prps.plots'\n"
+            "import prps.plots\n"
+            "assert 'matplotlib' not in sys.modules, 'matplotlib imported at module level'\n")
+    env = {"PYTHONPATH": str(ROOT / "src"), "PATH": ""}
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
