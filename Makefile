@@ -15,9 +15,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## run the main job: simulate the validation case and print a summary
+## the main job: simulate the end-to-end case, write its results and figures to out/end_to_end/
 run: $(STAMP)
-	$(VENV)/bin/prps run cases/validation_ibrahim_engdahl.toml
+	$(VENV)/bin/prps run end_to_end --plot
 
 ## regenerate src/prps_generated/ from codegen/ (deterministic)
 generate: $(STAMP)

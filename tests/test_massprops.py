@@ -518,3 +518,17 @@ def test_riser_inertia_against_rod_quadrature_and_rate():
     fd = (massprops.riser_inertia(m, L(t + dt), dL(t + dt))[0]
           - massprops.riser_inertia(m, L(t - dt), dL(t - dt))[0]) / (2 * dt)
     np.testing.assert_allclose(I_dot, fd, rtol=1e-8, atol=1e-8 * I_t.max())
+
+
+def test_dLcm_drho_equals_a_jet_in_density():
+    """massprops.dLcm_drho (closed form used by the model for V's dx0 column) against the
+    parachute formulas evaluated on a jet in density alone (exact derivative, round-off 1e-12)."""
+    from prps.massprops import alpha0, dLcm_drho, parachute
+
+    args = (1020.121, 1190.87, 82.5, 93.0, 18.5, 14.04, 12.675)
+    a0 = alpha0(14.04, 12.675)
+    for size, f, rho in ((1.0, 1.0, 1.1), (0.45, 1.0, 0.9), (0.05, 0.3, 1.2)):
+        pm_jet = parachute(*args, Jet(size), Jet(rho, 1.0, 0.0), a0, True, True, Jet(f))
+        pm = parachute(*args, Jet(size), Jet(rho), a0, True, True, Jet(f))
+        got = dLcm_drho(pm, rho, 1020.121, 1190.87, 93.0, f, True)
+        assert abs(got - pm_jet.L_cm.d) <= 1e-12 * max(1.0, abs(pm_jet.L_cm.d))

@@ -132,6 +132,19 @@ def parachute(canopy_mass: float, lines_mass: float, line_length: float, L1: flo
     )
 
 
+def dLcm_drho(pm: ParachuteMass, rho: np.ndarray, canopy_mass: float, lines_mass: float,
+              L1: float, deployed: float, included: bool) -> np.ndarray:
+    """Partial derivative of L_cm (Eq. 13) with respect to density at fixed size and deployment.
+
+    L_cm depends on density only through m_I = rho V: dL_cm/dm_I = (f L_1 - L_cm)/(m_L + m_C + m_I)
+    and dm_I/drho = m_I / rho. (A test checks it against a jet in density.)
+    """
+    if not included:
+        return np.zeros_like(np.asarray(rho, dtype=float))
+    m_I = pm.included_mass.v
+    return (deployed * L1 - pm.L_cm.v) / (lines_mass + canopy_mass + m_I) * m_I / rho
+
+
 def riser_inertia(mass: float, L: np.ndarray, dL: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 30: I2 = diag(0, m2 L^2 / 12, m2 L^2 / 12) and its rate diag(0, m2 L dL / 6, ...).
 

@@ -201,10 +201,14 @@ class Model:
         elif not self._rho_varies:
             pm = self._parachute(Jet(self._rho_frozen), s, f)
         else:
-            rho, d1, d2 = self.atmosphere.density_derivatives(x[..., ALTITUDE] + p.density_height)
+            h = x[..., ALTITUDE] + p.density_height
             xd = x[..., DX0]
+            if x.ndim == 1:  # Python floats: jet arithmetic on them is several times faster
+                h, xd = float(h), float(xd)
+            rho, d1, d2 = self.atmosphere.density_derivatives(h)
             pm = self._parachute(Jet(rho, d1 * xd, d2 * xd * xd), s, f)  # rates at u_dot = 0
-            L_x0 = self._parachute(Jet(rho, d1, 0.0), Jet(s.v), Jet(f.v)).L_cm.d  # d L_cm / d x0
+            L_x0 = d1 * massprops.dLcm_drho(pm, rho, p.canopy_mass, p.lines_mass, p.L1, f.v,
+                                            p.included)  # d L_cm / d x0
         zeros = np.zeros(batch)
         L_t = pm.L_cm.d - L_x0 * x[..., DX0]
         It, It_dot = massprops.riser_inertia(p.m2, L, dL)
