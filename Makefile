@@ -10,7 +10,7 @@ export PYTHONHASHSEED = 0
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,plot]"
+	$(PY) -m pip install --quiet -e ".[test,plot,bench]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -41,7 +41,6 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src codegen tests
 
 bench: $(STAMP)
-	$(PY) -m pip install --quiet -e ".[bench]"
 	$(PY) -m benchmarks
 
 clean:
