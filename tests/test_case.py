@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from conftest import CASES, ROOT
 
 import prps
-from conftest import CASES, ROOT
 from prps.case import CaseError, load_case, reference_markdown
 
 VALIDATION = CASES / "validation_ibrahim_engdahl.toml"

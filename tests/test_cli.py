@@ -15,9 +15,9 @@ import tomllib
 
 import numpy as np
 import pytest
+from conftest import CASES, ROOT
 
 import prps
-from conftest import CASES, ROOT
 
 VALIDATION = (CASES / "validation_ibrahim_engdahl.toml").read_text()
 ENV = dict(os.environ, PYTHONPATH=f"{ROOT / 'src'}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")

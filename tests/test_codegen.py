@@ -10,9 +10,9 @@ import pytest
 
 sp = pytest.importorskip("sympy")
 
-from codegen.derive import gamma_matrix, sequence_dcm  # noqa: E402
-
 from conftest import ROOT  # noqa: E402
+
+from codegen.derive import sequence_dcm  # noqa: E402
 
 a, b, c = sp.symbols("a b c", real=True)
 

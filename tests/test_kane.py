@@ -7,10 +7,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import CASES
 from scipy.integrate import solve_ivp
 
 import prps
-from conftest import CASES
 from prps import kinematics
 from prps.state import INDEX, N_DOF
 
@@ -162,3 +162,17 @@ def test_rk4_global_error_falls_sixteenfold_when_the_step_halves():
     ratio = errs[0] / errs[1]
     print(f"rk4 error ratio {ratio:.3f}")
     assert 14.0 < ratio < 18.0, f"error ratio {ratio:.2f} for dt 0.004 -> 0.002 (4th order: 16)"
+
+
+def test_many_trajectories_stepped_together_equal_each_one_alone():
+    """rk4_many on a batch equals rk4 on each row (same steps); each lands on its own."""
+    model = make_model()
+    X0 = np.tile(model.initial_state(), (3, 1))
+    X0[:, 8] = [40.0, 60.0, 80.0]  # different altitudes: they land at different times
+    X0[:, 0] = np.radians([5.0, 10.0, 15.0])
+    sol = prps.integrate.rk4_many(model.rhs, X0, 10.0, 0.01, INDEX["x0"])
+    assert list(sol.status) == ["event"] * 3 and np.all(np.diff(sol.t_end) > 0)
+    for i in range(3):
+        one = prps.integrate.rk4(model.rhs, X0[i], 10.0, 0.01, [prps.simulation.SPLASHDOWN])
+        assert one.t[-1] == pytest.approx(sol.t_end[i], abs=1e-9)
+        np.testing.assert_allclose(sol.x_end[i], one.x[-1], rtol=1e-7, atol=1e-7)

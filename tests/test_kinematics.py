@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import random_states
+
 from prps import kinematics
 from prps_generated import layout
 

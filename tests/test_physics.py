@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import CASES
 from scipy.integrate import solve_ivp
 
 import prps
-from conftest import CASES
 from prps import kinematics
 from prps.state import INDEX, N_DOF
 

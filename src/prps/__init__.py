@@ -15,7 +15,7 @@ from prps.model import Model
 from prps.simulation import Result, simulate
 from prps.state import Q_NAMES, U_NAMES, X_NAMES
 
-__all__ = ["Case", "CaseError", "KaneTerms", "Model", "Q_NAMES", "Result", "U_NAMES",
+__all__ = ["Case", "CaseError", "KaneTerms", "Model", "Q_NAMES", "Result", "U_NAMES", "integrate",
            "X_NAMES", "bare_model", "load_case", "simulate"]
 __version__ = "0.1.0"
 

@@ -21,7 +21,7 @@ from prps.model import Model
 from prps.progress import Progress
 from prps.simulation import simulate
 from prps.state import X_NAMES
-from prps.writers import resolved_toml, summary, write_run
+from prps.writers import resolved_toml, write_run
 
 
 def bundled_cases() -> dict[str, Path]:

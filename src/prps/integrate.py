@@ -8,8 +8,8 @@ breakpoints (phase changes at fixed times) are landed on exactly, so no step str
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -92,11 +92,17 @@ def rk4(f: Rhs, x0: np.ndarray, t_end: float, dt: float, events: Sequence[Event]
     redone to that time. ``check(t, x)`` may return a reason to stop (a failed run). Ctrl-C
     (KeyboardInterrupt) ends the run with what was computed, status "interrupted".
     """
+    return _guarded(lambda fc, start, ts, xs, found: _rk4(
+        fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found), f, x0, t0, progress)
+
+
+def _guarded(run, f: Rhs, x0: np.ndarray, t0: float, progress) -> Solution:
+    """Run an integration loop; on Ctrl-C or a singular mass matrix return what it computed."""
     start = time.perf_counter()
     fc = _Counted(f, progress)
     ts, xs, found = [t0], [np.array(x0, dtype=float)], []
     try:
-        return _rk4(fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found)
+        return run(fc, start, ts, xs, found)
     except KeyboardInterrupt:
         return Solution(np.array(ts), np.array(xs), found, "interrupted", "interrupted (Ctrl-C)",
                         fc.n, time.perf_counter() - start)
@@ -159,19 +165,9 @@ def scipy_ivp(f: Rhs, x0: np.ndarray, t_end: float, dt: float, method: str = "DO
     Output every ``dt`` (and at events and breakpoints). Ctrl-C ends the run with the segments
     finished so far, status "interrupted".
     """
-    start = time.perf_counter()
-    fc = _Counted(f, progress)
-    ts, xs, found = [t0], [np.array(x0, dtype=float)], []
-    try:
-        return _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, start,
-                    ts, xs, found)
-    except KeyboardInterrupt:
-        return Solution(np.array(ts), np.array(xs), found, "interrupted", "interrupted (Ctrl-C)",
-                        fc.n, time.perf_counter() - start)
-    except np.linalg.LinAlgError as e:
-        return Solution(np.array(ts), np.array(xs), found, "failed",
-                        f"singular mass matrix ({e}) after t = {ts[-1]:.6g} s", fc.n,
-                        time.perf_counter() - start)
+    return _guarded(lambda fc, start, ts, xs, found: _ivp(
+        fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, start, ts, xs, found),
+        f, x0, t0, progress)
 
 
 def _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, start, ts, xs,
@@ -214,3 +210,75 @@ def _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, 
                             time.perf_counter() - start)
     return Solution(np.array(ts), np.array(xs), found, "complete", "", fc.n,
                     time.perf_counter() - start)
+
+
+@dataclass
+class BatchSolution:
+    """Many trajectories stepped together: where each ended and why."""
+
+    t_end: np.ndarray  # (n,) time each trajectory ended
+    x_end: np.ndarray  # (n, 24) its state then
+    status: np.ndarray  # (n,) "event", "complete" or "failed"
+    steps: int = 0
+    nfev: int = 0  # batched right-hand-side calls
+    wall_time: float = 0.0
+
+
+def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
+             breakpoints: Sequence[float] = (), t0: float = 0.0) -> BatchSolution:
+    """Fixed-step RK4 of many trajectories at once, ``f(t, X)`` on the active rows (m, 24).
+
+    Each trajectory ends when its state ``ground`` crosses zero downwards (located on the step's
+    cubic Hermite interpolant, the state there interpolated likewise) or goes non-finite; the
+    others go on. Steps land on the breakpoints, as :func:`rk4`.
+    """
+    start = time.perf_counter()
+    X = np.array(X0, dtype=float)
+    n = X.shape[0]
+    t_out = np.full(n, float(t_end))
+    status = np.full(n, "complete", dtype=object)
+    active = np.arange(n)
+    stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+    t, steps, calls = t0, 0, 0
+    Xa = X.copy()
+    K = f(t, Xa)
+    calls += 1
+    for stop in stops:
+        while t < stop - 1e-12 * max(1.0, abs(stop)) and active.size:
+            h = min(dt, stop - t)
+            if stop - (t + h) < 1e-9 * dt:
+                h = stop - t
+            k2 = f(t + h / 2, Xa + h / 2 * K)
+            k3 = f(t + h / 2, Xa + h / 2 * k2)
+            k4 = f(t + h, Xa + h * k3)
+            X1 = Xa + h / 6 * (K + 2 * k2 + 2 * k3 + k4)
+            t1 = stop if h == stop - t else t + h
+            bad = ~np.all(np.isfinite(X1), axis=1)
+            K1 = np.zeros_like(X1)
+            good = ~bad
+            if good.any():
+                K1[good] = f(t1, X1[good])
+            calls += 4
+            steps += 1
+            land = good & (Xa[:, ground] > 0) & (X1[:, ground] <= 0)
+            if land.any():
+                lo, hi = np.zeros(land.sum()), np.ones(land.sum())
+                x0s, f0s, x1s, f1s = Xa[land], K[land], X1[land], K1[land]
+                for _ in range(50):  # bisection on the Hermite interpolant of the ground state
+                    mid = 0.5 * (lo + hi)
+                    gm = _hermite(0.0, x0s[:, ground], f0s[:, ground], h, x1s[:, ground],
+                                  f1s[:, ground], mid * h)
+                    above = gm > 0
+                    lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+                s = 0.5 * (lo + hi)
+                xe = _hermite(0.0, x0s, f0s, h, x1s, f1s, (s * h)[:, None])
+                idx = active[land]
+                t_out[idx], X[idx], status[idx] = t + s * h, xe, "event"
+            if bad.any():
+                idx = active[bad]
+                t_out[idx], X[idx], status[idx] = t, Xa[bad], "failed"
+            keep = good & ~land
+            X[active[keep]] = X1[keep]
+            active, Xa, K = active[keep], X1[keep], K1[keep]
+            t = t1
+    return BatchSolution(t_out, X, status, steps, calls, time.perf_counter() - start)

@@ -21,7 +21,7 @@ from prps import __version__
 from prps.case import Case
 from prps.outputs import UNITS
 from prps.simulation import Result
-from prps.state import X_NAMES, Q_NAMES
+from prps.state import Q_NAMES, X_NAMES
 
 _STATE_UNITS = {n: ("rad" if i < 8 else "m") for i, n in enumerate(Q_NAMES)}
 _STATE_UNITS.update({n: ("rad/s" if i < 8 else "m/s") for i, n in enumerate(X_NAMES[12:])})

@@ -1,0 +1,1 @@
+"""Benchmarks of prps against the usual SymPy route and PyDy (``make bench``)."""

@@ -1,0 +1,229 @@
+"""``python -m benchmarks [--quick] [--out FILE]``: what ``make bench`` measures and prints.
+
+Every figure is measured in this run; ratios are against baselines measured in the same run
+(these machines are noisy). Writes ``benchmarks/results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+import prps  # noqa: E402
+from prps import kinematics, massprops  # noqa: E402
+from prps.jet import Jet  # noqa: E402
+from prps.simulation import simulate  # noqa: E402
+
+CASES = ROOT / "src" / "prps" / "cases"
+
+
+def rate(fn, seconds: float, repeats: int = 5) -> float:
+    """Calls per second of fn() (median of repeats, calibrated to ``seconds`` in all)."""
+    for _ in range(2):
+        fn()
+    n, dt = 1, 0.0
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        dt = time.perf_counter() - t0
+        if dt > 0.02:
+            break
+        n *= 2
+    number = max(1, int(seconds / repeats / (dt / n)))
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        rates.append(number / (time.perf_counter() - t0))
+    return float(statistics.median(rates))
+
+
+def bare_parameters() -> dict[str, float]:
+    """The validation case's bodies as the bare system (gravity and riser only)."""
+    pm = massprops.parachute(1020.121, 1190.87, 82.5, 93.0, 18.5, 14.04, 12.675, Jet(1.0),
+                             Jet(1.225), massprops.alpha0(14.04, 12.675), False, False)
+    return dict(g=9.80665, m1=69321.0, I1xx=2259151.0, I1yy=9667065.6, I1zz=9667065.6,
+                m2=14.594, m3=2210.991, I3xx=float(pm.Ixx.v), I3yy=float(pm.Iyy.v),
+                I3zz=float(pm.Izz.v), rJ1_x=25.0, rJ1_y=1.0, rJ1_z=0.0, L_cm=float(pm.L_cm.v),
+                K=1.75e6, L0=20.1, zeta=1.2e4)
+
+
+def state(model, seed=0, n=None):
+    rng = np.random.default_rng(seed)
+    shape = (n, 24) if n else (24,)
+    x = np.broadcast_to(model.initial_state(), shape).copy()
+    x[..., :8] += rng.uniform(-0.2, 0.2, shape[:-1] + (8,))
+    x[..., 11] = model.params.L0 * 1.003
+    x[..., 12:20] += rng.uniform(-0.1, 0.1, shape[:-1] + (8,))
+    x[..., 20] = -45.0
+    return x
+
+
+def single_state(seconds: float) -> dict:
+    out: dict = {}
+    bp = bare_parameters()
+    from benchmarks.baselines.model import PARAM_NAMES
+
+    pvec = np.array([bp[n] for n in PARAM_NAMES])
+    bare = {b: prps.bare_model(backend=b, **bp) for b in ("numpy", "c")}
+    x = state(bare["numpy"])
+    q, u = x[:12], x[12:]
+    ref = bare["numpy"].rhs(0.0, x)[12:]
+    try:
+        from benchmarks.baselines.usual import make_usual
+
+        usual = make_usual()
+        out["usual_sympy_lambdify"] = rate(lambda: usual(q, u, pvec), seconds)
+        out["usual_max_rel_diff"] = float(np.abs(usual(q, u, pvec) - ref).max() / np.abs(ref).max())
+    except ImportError as e:
+        out["usual_sympy_lambdify"] = f"unavailable: {e}"
+    try:
+        from benchmarks.baselines.pydy_cython import make_pydy
+
+        pydy = make_pydy()
+        out["pydy_cython"] = rate(lambda: pydy(q, u, pvec), seconds)
+        out["pydy_max_rel_diff"] = float(np.abs(pydy(q, u, pvec) - ref).max() / np.abs(ref).max())
+    except ImportError as e:
+        out["pydy_cython"] = f"unavailable: {e}"
+    for b, m in bare.items():
+        out[f"prps_bare_{b}"] = rate(lambda m=m: m.rhs(0.0, x), seconds)
+    for name, t in (("validation_ibrahim_engdahl", 5.0), ("end_to_end", 20.0), ("end_to_end", 1.5)):
+        case = prps.load_case(CASES / f"{name}.toml")
+        for b in ("numpy", "c"):
+            m = prps.Model(case, backend=b)
+            xs = state(m)
+            out[f"prps_full_{name}_t{t:g}_{b}"] = rate(lambda m=m, xs=xs, t=t: m.rhs(t, xs), seconds)
+    return out
+
+
+def batched(seconds: float, sizes) -> dict:
+    case = prps.load_case(CASES / "end_to_end.toml")
+    out = {}
+    for b in ("numpy", "c"):
+        m = prps.Model(case, backend=b)
+        for n in sizes:
+            X = state(m, n=n)
+            out[f"{b}_batch_{n}"] = rate(lambda m=m, X=X: m.rhs(20.0, X), seconds) * n
+    return out
+
+
+def end_to_end_run(dt_list, quick: bool) -> dict:
+    out = {}
+    case = prps.load_case(CASES / "end_to_end.toml",
+                          overrides={"simulation": {"t_end": 3.0}} if quick else None)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for b in ("numpy", "c"):
+        m = prps.Model(case, backend=b)
+        t0 = time.perf_counter()
+        r = simulate(m)
+        wall = time.perf_counter() - t0
+        out[f"wall_s_{b}"] = wall
+        out[f"rhs_evaluations_{b}"] = r.nfev
+        out[f"simulated_s_{b}"] = float(r.t[-1])
+        out[f"real_time_factor_{b}"] = float(r.t[-1]) / wall
+    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out["rss_before_MB"] = rss0 / 1024.0
+    # step-size convergence of the landing point against DOP853 at rtol 1e-10
+    if not quick:
+        m = prps.Model(case, backend="c")
+        ref_case = prps.load_case(CASES / "end_to_end.toml", overrides={
+            "simulation": {"integrator": "DOP853", "rtol": 1e-10, "atol": 1e-10}})
+        ref = simulate(prps.Model(ref_case, backend="c"))
+        land = lambda r: np.array([r["y0"][-1], r["z0"][-1], r.t[-1]])  # noqa: E731
+        lr = land(ref)
+        conv = {}
+        for dt in dt_list:
+            c = prps.load_case(CASES / "end_to_end.toml", overrides={"simulation": {"dt": dt}})
+            r = simulate(prps.Model(c, backend="c"))
+            d = land(r) - lr
+            conv[f"{dt:g}"] = {"landing_miss_m": float(np.hypot(d[0], d[1])),
+                               "landing_time_diff_s": float(d[2])}
+        out["convergence_vs_DOP853_rtol1e-10"] = conv
+    return out
+
+
+def flops() -> dict:
+    """Floating-point operations per evaluation, counted from the generated C kernel."""
+    src = (ROOT / "src" / "prps_generated" / "kinematics.c").read_text()
+    body = src[src.index("for (long i"):]
+    ops = {op: len(re.findall(re.escape(op), body)) for op in ("+", "-", "*", "/")}
+    calls = {f: len(re.findall(rf"\b{f}\(", body)) for f in ("sin", "cos", "pow", "sqrt")}
+    kin = sum(ops.values()) + 20 * sum(calls.values())  # a libm call ~ 20 flops
+    n, nb = 12, 3
+    assembly = nb * (2 * 3 * 3 * n + 2 * 3 * n * n) + nb * 2 * 3 * n * n  # Omega^T I Omega, V^T m V
+    lu = 2 * n**3 // 3 + 2 * n * n
+    return {"kinematics_kernel": kin, "assembly": assembly, "lu_solve": lu,
+            "total_estimate": kin + assembly + lu + 600, "note": "+600 for force and mass models"}
+
+
+def breakdown() -> dict:
+    """Where one single-state evaluation spends its time (NumPy backend, end-to-end at t = 20 s)."""
+    case = prps.load_case(CASES / "end_to_end.toml")
+    m = prps.Model(case)
+    x = state(m)
+    t = 20.0
+    ms = m.mass_state(t, x)
+    kin = m._kinematics(x[:12], x[12:], ms.p)
+    loads = m._loads(t, x, kin, ms)
+    _, _, _, terms = m.evaluate(t, x)
+    us = lambda f: 1e6 / rate(f, 0.3)  # noqa: E731
+    return {"mass_state_us": us(lambda: m.mass_state(t, x)),
+            "kinematics_kernel_us": us(lambda: m._kinematics(x[:12], x[12:], ms.p)),
+            "loads_us": us(lambda: m._loads(t, x, kin, ms)),
+            "assembly_us": us(lambda: (terms.lhs(), terms.rhs())),
+            "solve_us": us(lambda: np.linalg.solve(terms.lhs(), terms.rhs())),
+            "total_rhs_us": us(lambda: m.rhs(t, x)), "_": loads is not None}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes (the test suite's smoke run)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
+    a = ap.parse_args(argv)
+    sec = 0.05 if a.quick else 1.0
+    res = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
+                       "cpus": __import__("os").cpu_count(), "c_compiler": kinematics._compiler()},
+           "single_state_evals_per_s": single_state(sec),
+           "batched_state_evals_per_s": batched(sec, (1, 16) if a.quick else (1, 16, 256, 4096)),
+           "end_to_end": end_to_end_run((0.01, 0.005, 0.0025), a.quick),
+           "flops_per_evaluation": flops(),
+           "breakdown_single_state": breakdown()}
+    Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
+    print(table(res))
+    return 0
+
+
+def table(res: dict) -> str:
+    lines = []
+    for section, vals in res.items():
+        lines.append(f"\n{section}")
+        for k, v in (vals.items() if isinstance(vals, dict) else []):
+            if isinstance(v, float):
+                lines.append(f"  {k:<48} {v:>14.4g}")
+            else:
+                lines.append(f"  {k:<48} {v!s:>14}")
+    s = res["single_state_evals_per_s"]
+    if isinstance(s.get("pydy_cython"), float):
+        lines.append("\nratios (same run)")
+        for b in ("numpy", "c"):
+            lines.append(f"  prps bare {b} / PyDy-Cython: {s[f'prps_bare_{b}'] / s['pydy_cython']:.3g}; "
+                         f"/ usual: {s[f'prps_bare_{b}'] / s['usual_sympy_lambdify']:.3g}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

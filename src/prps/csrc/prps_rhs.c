@@ -1,0 +1,832 @@
+/* The whole right-hand side of the PRPS model, dx/dt = f(t, x), in C99 (hand-written).
+
+   A line-by-line port of prps.Model.rhs (src/prps/model.py and the modules it calls): mass
+   properties with their time rates on second-order jets (jet.py, massprops.py, inflation.py),
+   the generated kinematics kernel (prps_generated/kinematics.c), loads (gravity.py, riser.py,
+   aero.py, wake.py, wind.py, atmosphere.py, Model._loads, Model._joint_j2) and Eq. 3 (kane.py)
+   solved by LU with partial pivoting. The order of the floating-point operations follows the
+   Python code wherever it is defined there (jets, mass properties, aerodynamics), so that the
+   two agree to rounding; sums over matrix products and the LU differ in order from NumPy and
+   LAPACK (see tests/test_fastrhs.py for the tolerance).
+
+   Compiled by prps/fastrhs.py: the bridge prepends the output offsets of the generated kernel
+   (from prps_generated/layout.py) and the text of prps_generated/kinematics.c. Compiled on its
+   own, the file includes kinematics.c (pass -I src/prps_generated) with the default offsets.
+
+   The parameters arrive as flat arrays packed once by the bridge: P (doubles, layout enum P_*),
+   F (longs, layout enum F_*), and tables: the atmosphere (grid cubic coefficients of ln rho, or
+   the CSV table's altitude, ln rho and slope columns), the wind profile, the aerodynamic
+   polynomials after the parity mask. Keep the enums in step with fastrhs.py (the bridge checks
+   the counts).
+*/
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L
+#endif
+#include <math.h>
+#include <stdlib.h>
+#include <pthread.h>
+
+#ifndef PRPS_KIN_NOUT
+#include "kinematics.c"
+#endif
+
+/* Offsets of the generated kernel's packed output (prps_generated/layout.py OUTPUT_LAYOUT). */
+#ifndef PRPS_OFF_C_NB
+#define PRPS_OFF_C_NB 0
+#define PRPS_OFF_POINTS 27
+#define PRPS_OFF_OMEGA 42
+#define PRPS_OFF_OMEGA_P 51
+#define PRPS_OFF_ALPHA_R 159
+#define PRPS_OFF_V 168
+#define PRPS_OFF_V_P 177
+#define PRPS_OFF_A_R 285
+#define PRPS_OFF_QDOT 294
+#endif
+
+#define PRPS_RHS_ABI 1
+#define NQ 12
+#define NX 24
+#define PI_ 3.14159265358979323846 /* math.pi */
+
+/* ---- packed parameters ------------------------------------------------------------------- */
+enum {
+    P_G, P_M1, P_I1, /* 3x3 row-major */
+    P_RJ1 = P_I1 + 9, /* 3 */
+    P_M2 = P_RJ1 + 3, P_L0, P_K, P_ZETA,
+    P_MC, P_ML, P_LS, P_L1, P_R0, P_RC, P_HC, P_ALPHA0, P_INC, P_APP,
+    P_DENS_H, P_RHO_FROZEN,
+    P_PM, /* constant parachute: 9 jets (v, d, dd) in ParachuteMass field order */
+    P_PAY_CP = P_PM + 27, P_PAY_S, P_PAY_L,
+    P_PAR_CP, P_PAR_S, P_PAR_L,
+    P_WAKE_A, P_WAKE_K, P_WAKE_M, P_WAKE_N, P_DB,
+    P_TW_K, P_TW_C,
+    P_TS, P_TI, P_TRC, P_TD, P_REEF, P_PACK, P_EXPO, P_AL_W, P_AL_Z,
+    P_WIND_C, P_WIND_S,
+    P_RHO_CONST, P_ATM_H0, P_ATM_INVDH, P_ATM_R, P_ATM_GR, P_ATM_KR,
+    P_COUNT
+};
+
+enum {
+    F_TENSION_ONLY, F_VARIABLE, F_RHO_VARIES, F_SCHED, F_PAY_AERO, F_PAR_AERO, F_WAKE,
+    F_ATM_KIND, /* 0 constant, 1 grid (isa, itra), 2 table */
+    F_ATM_N,    /* grid: cells; table: rows */
+    F_WIND_N,   /* levels (0: calm) */
+    F_POLY,     /* 6 x (offset, length) into the aero array: payload CA, CN, CPM, parachute ... */
+    F_COUNT = F_POLY + 12
+};
+
+enum { ATM_CONSTANT = 0, ATM_GRID = 1, ATM_TABLE = 2 };
+enum { ST_OK = 0, ST_SINGULAR_MASS = 1, ST_SINGULAR_GAMMA3 = 2 };
+
+int prps_rhs_abi(void) { return PRPS_RHS_ABI; }
+int prps_rhs_nparams(void) { return P_COUNT; }
+int prps_rhs_nflags(void) { return F_COUNT; }
+
+typedef struct {
+    const double *P;
+    const long *F;
+    const double *atm;
+    const double *wind;
+    const double *aero;
+} prps_ctx;
+
+/* ---- jets (jet.py): value, first and second time rate ------------------------------------ */
+typedef struct { double v, d, dd; } jet;
+
+static jet J(double v) { jet r = {v, 0.0, 0.0}; return r; }
+static jet jadd(jet a, jet b) { jet r = {a.v + b.v, a.d + b.d, a.dd + b.dd}; return r; }
+static jet jneg(jet a) { jet r = {-a.v, -a.d, -a.dd}; return r; }
+static jet jsub(jet a, jet b) { return jadd(a, jneg(b)); }
+static jet jmul(jet a, jet b) /* a.__mul__(b): (fg)'' = f''g + 2f'g' + fg'' */
+{
+    jet r = {a.v * b.v, a.d * b.v + a.v * b.d, a.dd * b.v + 2.0 * a.d * b.d + a.v * b.dd};
+    return r;
+}
+static jet japply(jet a, double f0, double f1, double f2) /* g(a): g' = g1 a', g'' = g2 a'^2 + g1 a'' */
+{
+    jet r = {f0, f1 * a.d, f2 * a.d * a.d + f1 * a.dd};
+    return r;
+}
+static jet jrecip(jet a)
+{
+    double inv = 1.0 / a.v;
+    return japply(a, inv, -inv * inv, 2.0 * inv * inv * inv);
+}
+static jet jdiv(jet a, jet b) { return jmul(a, jrecip(b)); }
+static jet jpow(jet a, double n)
+{
+    return japply(a, pow(a.v, n), n * pow(a.v, n - 1.0), n * (n - 1.0) * pow(a.v, n - 2.0));
+}
+static jet jsqrt(jet a)
+{
+    double s = sqrt(a.v);
+    return japply(a, s, 0.5 / s, -0.25 / (s * s * s));
+}
+static jet jasin(jet a)
+{
+    double c = sqrt(1.0 - a.v * a.v);
+    return japply(a, asin(a.v), 1.0 / c, a.v / (c * c * c));
+}
+static jet jcos(jet a) { return japply(a, cos(a.v), -sin(a.v), -cos(a.v)); }
+
+/* ---- parachute mass properties (massprops.parachute) ------------------------------------- */
+typedef struct {
+    jet inertial, material, included, apparent, L_cm, material_cg, Ixx, Iyy, Izz;
+} pmass;
+
+static void parachute(const double *P, jet size, jet rho, jet f, pmass *pm)
+{
+    const double mC = P[P_MC], mL = P[P_ML], Ls = P[P_LS], L1 = P[P_L1];
+    const double alpha_0 = P[P_ALPHA0], inc = P[P_INC], app = P[P_APP];
+    jet r = jmul(size, J(P[P_RC]));
+    jet h = jmul(size, J(P[P_HC]));
+    jet beta = jasin(jdiv(r, J(Ls)));
+    jet span = jmul(jmul(f, J(Ls)), jcos(beta));
+    jet pack = jmul(f, J(L1));
+    jet lines_cg = jadd(jmul(f, jmul(span, J(0.5))), jmul(jsub(J(1.0), f), pack));
+    jet m_I = jmul(jmul(jmul(jmul(rho, J((2.0 / 3.0) * PI_)), r), r), h);
+    jet m_A = jmul(m_I, J(alpha_0 / (2.0 - alpha_0)));
+    jet num = jadd(jadd(jmul(lines_cg, J(mL)), jmul(pack, J(mC))), jmul(jmul(m_I, J(inc)), pack));
+    jet L_cm = jdiv(num, jadd(jmul(m_I, J(inc)), J(mL + mC)));
+    jet sin2 = jmul(jdiv(r, J(Ls)), jdiv(r, J(Ls)));
+    jet cos2 = jsub(J(1.0), sin2);
+    jet d_deployed = jsub(jmul(span, J(0.5)), L_cm);
+    jet d_packed = jsub(pack, L_cm);
+    jet d2 = jmul(d_packed, d_packed);
+    jet fL = jmul(f, J(Ls));
+    jet Ixx = jdiv(jmul(jmul(jmul(jmul(jmul(f, f), f), J(mL)), r), r), J(3.0));
+    jet Iyy = jadd(
+        jmul(jmul(f, J(mL)),
+             jadd(jmul(jmul(fL, fL), jadd(jdiv(cos2, J(12.0)), jdiv(sin2, J(6.0)))),
+                  jmul(d_deployed, d_deployed))),
+        jmul(jmul(jsub(J(1.0), f), J(mL)), d2));
+    Ixx = jadd(Ixx, jmul(jmul(r, J((2.0 / 3.0) * mC)), r));
+    Iyy = jadd(jadd(Iyy, jmul(jadd(jdiv(jmul(r, r), J(3.0)), jdiv(jmul(h, h), J(12.0))), J(mC))),
+               jmul(d2, J(mC)));
+    Ixx = jadd(Ixx, jmul(jmul(jmul(m_I, J(inc * (2.0 / 5.0))), r), r));
+    Iyy = jadd(Iyy, jmul(jmul(m_I, J(inc)),
+                         jadd(jadd(jdiv(jmul(r, r), J(5.0)), jmul(jmul(h, J(19.0 / 320.0)), h)), d2)));
+    jet R0_5 = jpow(jmul(size, J(P[P_R0])), 5.0);
+    Ixx = jadd(Ixx, jmul(jmul(rho, J(app * 0.063)), R0_5));
+    Iyy = jadd(Iyy, jmul(jadd(jmul(jmul(rho, J(0.042)), R0_5), jmul(m_A, d2)), J(app)));
+    pm->inertial = jadd(jadd(jmul(m_I, J(inc)), J(mC + mL)), jmul(m_A, J(app)));
+    pm->material = J(mC + mL);
+    pm->included = m_I;
+    pm->apparent = m_A;
+    pm->L_cm = L_cm;
+    pm->material_cg = jdiv(jadd(jmul(lines_cg, J(mL)), jmul(pack, J(mC))), J(mL + mC));
+    pm->Ixx = Ixx;
+    pm->Iyy = Iyy;
+    pm->Izz = Iyy;
+}
+
+static void constant_parachute(const double *P, pmass *pm)
+{
+    jet *dst[9] = {&pm->inertial, &pm->material, &pm->included, &pm->apparent, &pm->L_cm,
+                   &pm->material_cg, &pm->Ixx, &pm->Iyy, &pm->Izz};
+    for (int k = 0; k < 9; ++k) {
+        const double *s = P + P_PM + 3 * k;
+        dst[k]->v = s[0];
+        dst[k]->d = s[1];
+        dst[k]->dd = s[2];
+    }
+}
+
+/* ---- deployment and inflation laws of time (inflation.Schedule) -------------------------- */
+static double clip01(double x) /* np.clip(x, 0, 1): NaN stays NaN */
+{
+    return x < 0.0 ? 0.0 : (x > 1.0 ? 1.0 : x);
+}
+
+static jet growth(const double *P, double t, double t0, double dur, double a0, double a1)
+{
+    double n = P[P_EXPO];
+    double tau = clip01((t - t0) / dur);
+    double d = a1 - a0;
+    double dd = n >= 2.0 ? d * n * (n - 1.0) * pow(tau, n - 2.0) / (dur * dur) : 0.0 * tau;
+    jet r = {a0 + d * pow(tau, n), d * n * pow(tau, n - 1.0) / dur, dd};
+    return r;
+}
+
+typedef struct {
+    jet f, s;      /* deployed fraction, canopy size */
+    int deploying; /* t < t_stretch */
+    int pm_fixed;  /* pm below holds for every state of this call */
+    pmass pm;
+} tstate;
+
+static void schedule(const prps_ctx *c, double t, tstate *ts)
+{
+    const double *P = c->P;
+    if (!c->F[F_SCHED]) {
+        ts->f = J(1.0);
+        ts->s = J(1.0);
+        ts->deploying = 0;
+        return;
+    }
+    double T = P[P_TS];
+    double tau = clip01(t / T);
+    ts->f.v = tau * tau * (3.0 - 2.0 * tau);
+    ts->f.d = 6.0 * tau * (1.0 - tau) / T;
+    ts->f.dd = ((t > 0.0 && tau < 1.0) ? (6.0 - 12.0 * tau) / (T * T) : 0.0) + 0.0;
+    ts->deploying = t < T;
+    double cut = T + P[P_TRC];
+    double bp[4] = {T, T + P[P_TI], cut, cut + P[P_TD]};
+    int phase = 0;
+    for (int k = 0; k < 4; ++k) phase += bp[k] <= t; /* searchsorted(side="right") */
+    double a_pack = P[P_PACK] * P[P_PACK], reef = P[P_REEF];
+    jet a;
+    switch (phase) {
+    case 0: a = J(a_pack); break;
+    case 1: a = growth(P, t, T, P[P_TI], a_pack, reef); break;
+    case 2: a = J(reef); break;
+    case 3: a = growth(P, t, cut, P[P_TD], reef, 1.0); break;
+    default: a = J(1.0); break;
+    }
+    ts->s = jsqrt(a);
+}
+
+/* ---- atmosphere (atmosphere.py, the scalar paths) ---------------------------------------- */
+static void grid_cubic(const double *cells, long n, double u, double *F, double *dF)
+{
+    if (u >= 0.0) {
+        if (u < (double)n) {
+            long i = (long)u;
+            double t = u - (double)i;
+            const double *c = cells + 4 * i;
+            *F = c[0] + t * (c[1] + t * (c[2] + t * c[3]));
+            *dF = c[1] + t * (2.0 * c[2] + 3.0 * t * c[3]);
+            return;
+        }
+        const double *c = cells + 4 * (n - 1);
+        double s = c[1] + 2.0 * c[2] + 3.0 * c[3];
+        *F = c[0] + c[1] + c[2] + c[3] + s * (u - (double)n);
+        *dF = s;
+        return;
+    }
+    if (u != u) {
+        *F = *dF = u;
+        return;
+    }
+    *F = cells[0] + cells[1] * u;
+    *dF = cells[1];
+}
+
+static long table_index(const double *hl, long rows, double h) /* bisect_right - 1, clamped */
+{
+    long lo = 0, hi = rows;
+    while (lo < hi) {
+        long mid = (lo + hi) / 2;
+        if (h < hl[mid]) hi = mid; else lo = mid + 1;
+    }
+    long i = lo - 1;
+    if (i < 0) return 0;
+    return i > rows - 2 ? rows - 2 : i;
+}
+
+static double density(const prps_ctx *c, double h)
+{
+    const double *P = c->P;
+    long kind = c->F[F_ATM_KIND], n = c->F[F_ATM_N];
+    if (kind == ATM_GRID) {
+        double r = P[P_ATM_R];
+        double u = (P[P_ATM_KR] * h / (r + h) - P[P_ATM_H0]) * P[P_ATM_INVDH];
+        double F, dF;
+        grid_cubic(c->atm, n, u, &F, &dF);
+        return exp(F);
+    }
+    if (kind == ATM_TABLE) {
+        const double *hl = c->atm, *lnrho = c->atm + n, *s = c->atm + 2 * n;
+        long i = table_index(hl, n, h);
+        return exp(lnrho[i] + s[i] * (h - hl[i]));
+    }
+    return P[P_RHO_CONST];
+}
+
+static void density_derivatives(const prps_ctx *c, double h, double *rho, double *d1, double *d2)
+{
+    const double *P = c->P;
+    long kind = c->F[F_ATM_KIND], n = c->F[F_ATM_N];
+    if (kind == ATM_GRID) {
+        double r = P[P_ATM_R], inv = P[P_ATM_INVDH];
+        double q = r / (r + h);
+        double u = (P[P_ATM_KR] * h / (r + h) - P[P_ATM_H0]) * inv;
+        double dHdh = P[P_ATM_GR] * q * q;
+        double F, dF, d2F = 0.0;
+        grid_cubic(c->atm, n, u, &F, &dF);
+        if (u >= 0.0 && u < (double)n) {
+            long i = (long)u;
+            const double *cc = c->atm + 4 * i;
+            d2F = 2.0 * cc[2] + 6.0 * cc[3] * (u - (double)i);
+        }
+        double rh = exp(F);
+        double Fh = dF * inv * dHdh;
+        double H2 = -2.0 * dHdh / (r + h);
+        double g = inv * dHdh;
+        double Fhh = d2F * (g * g) + dF * inv * H2;
+        *rho = rh;
+        *d1 = rh * Fh;
+        *d2 = rh * (Fh * Fh + Fhh);
+        return;
+    }
+    if (kind == ATM_TABLE) {
+        const double *hl = c->atm, *lnrho = c->atm + n, *s = c->atm + 2 * n;
+        long i = table_index(hl, n, h);
+        double rh = exp(lnrho[i] + s[i] * (h - hl[i]));
+        double grad = rh * s[i];
+        *rho = rh;
+        *d1 = grad;
+        *d2 = grad * grad / rh;
+        return;
+    }
+    *rho = P[P_RHO_CONST];
+    *d1 = 0.0;
+    *d2 = 0.0;
+}
+
+/* ---- wind (wind.py: numpy.interp, then rotated into N) ----------------------------------- */
+static double interp(double x, const double *xp, const double *fp, long n)
+{
+    if (x != x) return x;
+    if (x < xp[0]) return fp[0];
+    if (x > xp[n - 1]) return fp[n - 1];
+    if (x == xp[n - 1]) return fp[n - 1];
+    long lo = 0, hi = n - 1; /* xp[lo] <= x < xp[hi] */
+    while (hi - lo > 1) {
+        long mid = (lo + hi) / 2;
+        if (x < xp[mid]) hi = mid; else lo = mid;
+    }
+    long j = lo;
+    if (xp[j] == x) return fp[j];
+    double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
+    double r = slope * (x - xp[j]) + fp[j];
+    if (r != r) {
+        r = slope * (x - xp[j + 1]) + fp[j + 1];
+        if (r != r && fp[j] == fp[j + 1]) r = fp[j];
+    }
+    return r;
+}
+
+static void wind(const prps_ctx *c, double h, double w[3])
+{
+    long n = c->F[F_WIND_N];
+    double e = 0.0, no = 0.0;
+    if (n > 0) {
+        e = interp(h, c->wind, c->wind + n, n);
+        no = interp(h, c->wind, c->wind + 2 * n, n);
+    }
+    double cs = c->P[P_WIND_C], sn = c->P[P_WIND_S];
+    w[0] = 0.0;
+    w[1] = e * cs - no * sn;
+    w[2] = no * cs + e * sn;
+}
+
+/* ---- small linear algebra ---------------------------------------------------------------- */
+static void cross(const double a[3], const double b[3], double r[3])
+{
+    r[0] = a[1] * b[2] - a[2] * b[1];
+    r[1] = a[2] * b[0] - a[0] * b[2];
+    r[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void matvec(const double *C, const double v[3], double r[3]) /* C v, C 3x3 row-major */
+{
+    for (int i = 0; i < 3; ++i) r[i] = C[3 * i] * v[0] + C[3 * i + 1] * v[1] + C[3 * i + 2] * v[2];
+}
+
+static void matTvec(const double *C, const double v[3], double r[3]) /* C^T v */
+{
+    for (int i = 0; i < 3; ++i) r[i] = C[i] * v[0] + C[3 + i] * v[1] + C[6 + i] * v[2];
+}
+
+/* LU with partial pivoting in place (n x n row-major); returns 0, or 1 on an exact zero pivot
+   (as LAPACK getrf reports a singular matrix). */
+static int lu_factor(double *A, int n, int *piv)
+{
+    for (int k = 0; k < n; ++k) {
+        int p = k;
+        double best = fabs(A[k * n + k]);
+        for (int i = k + 1; i < n; ++i) {
+            double a = fabs(A[i * n + k]);
+            if (a > best) { best = a; p = i; }
+        }
+        piv[k] = p;
+        if (p != k)
+            for (int j = 0; j < n; ++j) {
+                double tmp = A[k * n + j];
+                A[k * n + j] = A[p * n + j];
+                A[p * n + j] = tmp;
+            }
+        double d = A[k * n + k];
+        if (d == 0.0) return 1;
+        double inv = 1.0 / d;
+        for (int i = k + 1; i < n; ++i) {
+            double l = A[i * n + k] * inv;
+            A[i * n + k] = l;
+            if (l != 0.0)
+                for (int j = k + 1; j < n; ++j) A[i * n + j] -= l * A[k * n + j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *A, int n, const int *piv, double *b)
+{
+    for (int k = 0; k < n; ++k) {
+        int p = piv[k];
+        if (p != k) { double tmp = b[k]; b[k] = b[p]; b[p] = tmp; }
+    }
+    for (int i = 1; i < n; ++i) {
+        double s = b[i];
+        for (int j = 0; j < i; ++j) s -= A[i * n + j] * b[j];
+        b[i] = s;
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double s = b[i];
+        for (int j = i + 1; j < n; ++j) s -= A[i * n + j] * b[j];
+        b[i] = s / A[i * n + i];
+    }
+}
+
+/* ---- aerodynamics (aero.aero_load) ------------------------------------------------------- */
+static double horner(const double *p, long n, double a)
+{
+    double out = 0.0;
+    for (long i = n - 1; i >= 0; --i) out = out * a + p[i];
+    return out;
+}
+
+/* force and moment about the CG in body axes; poly = 3 (offset, length) pairs in F */
+static void aero_load(const prps_ctx *c, const long *poly, double area, double length,
+                      const double v[3], double rho, double cp_from_cg, double scale,
+                      double q_factor, double force[3], double moment[3])
+{
+    double speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    double speed = sqrt(speed2);
+    double cr = sqrt(v[1] * v[1] + v[2] * v[2]);
+    double alpha = speed > 0.0 ? atan2(cr, -v[0] + 0.0 * speed) : 0.0;
+    double q = 0.5 * rho * speed2 * q_factor;
+    double qs = q * area * (scale * scale);
+    double ca = horner(c->aero + poly[0], poly[1], alpha);
+    double cn = horner(c->aero + poly[2], poly[3], alpha);
+    double cm = horner(c->aero + poly[4], poly[5], alpha);
+    double safe = cr < 1e-12 ? 1e-12 : cr; /* np.maximum(cross, 1e-12); NaN stays NaN */
+    if (cr != cr) safe = cr;
+    double ty = v[1] / safe, tz = v[2] / safe;
+    force[0] = qs * ca;
+    force[1] = -qs * cn * ty;
+    force[2] = -qs * cn * tz;
+    double m_pitch = qs * length * scale * cm;
+    double x = cp_from_cg;
+    moment[0] = 0.0;
+    moment[1] = -m_pitch * tz + -x * force[2];
+    moment[2] = m_pitch * ty + x * force[1];
+}
+
+/* (position in N, air-relative velocity in body axes) of r_b from the CG of body k */
+static void air_velocity(const prps_ctx *c, const double *o, int k, const double r_b[3],
+                         double slide, double pos[3], double v_b[3])
+{
+    const double *C = o + PRPS_OFF_C_NB + 9 * k;
+    const double *cg = o + PRPS_OFF_POINTS + 3 * (2 * k);
+    double Cr[3], w_air[3], v[3], wxr[3];
+    matvec(C, r_b, Cr);
+    for (int i = 0; i < 3; ++i) pos[i] = cg[i] + Cr[i];
+    wind(c, pos[0], w_air);
+    const double *vk = o + PRPS_OFF_V + 3 * k;
+    for (int i = 0; i < 3; ++i) v[i] = vk[i] - w_air[i];
+    matTvec(C, v, v_b);
+    cross(o + PRPS_OFF_OMEGA + 3 * k, r_b, wxr);
+    for (int i = 0; i < 3; ++i) v_b[i] += wxr[i];
+    v_b[0] += slide;
+}
+
+/* ---- Eq. 26 (wake.pressure_ratio) -------------------------------------------------------- */
+static double pressure_ratio(double r_over_d, double z, double a, double k, double m, double n)
+{
+    if (!(z > 0.0)) return 1.0;
+    double d1 = a / pow(z, m);
+    double d2 = -1.0 / (0.435 * k * k * pow(z, 2.0 * n));
+    double r2 = r_over_d * r_over_d;
+    double y = d2 * r2;
+    if (fabs(y) < 1e-300) return (1.0 - d1) * (1.0 - d1);
+    return 1.0 + 2.0 * d1 * (-expm1(y) + 0.25 * d1 * expm1(2.0 * y)) / y;
+}
+
+/* ---- one state --------------------------------------------------------------------------- */
+static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double *dx)
+{
+    const double *P = c->P;
+    const long *F = c->F;
+    double o[PRPS_KIN_NOUT];
+
+    /* mass_state */
+    pmass pmv;
+    const pmass *pm;
+    double L = x[11], dL = x[NQ + 11];
+    double L_x0 = 0.0;
+    if (!F[F_VARIABLE] || !F[F_RHO_VARIES]) {
+        pm = &ts->pm;
+    } else {
+        double h = x[8] + P[P_DENS_H], xd = x[NQ + 8];
+        double rho, d1, d2;
+        density_derivatives(c, h, &rho, &d1, &d2);
+        jet rj = {rho, d1 * xd, d2 * xd * xd};
+        parachute(P, ts->s, rj, ts->f, &pmv);
+        pm = &pmv;
+        double dLdrho = 0.0;
+        if (P[P_INC] != 0.0) {
+            double m_I = pmv.included.v;
+            dLdrho = (ts->f.v * P[P_L1] - pmv.L_cm.v) / (P[P_ML] + P[P_MC] + m_I) * m_I / rho;
+        }
+        L_x0 = d1 * dLdrho;
+    }
+    double L_t = pm->L_cm.d - L_x0 * x[NQ + 8];
+    double m2 = P[P_M2];
+    double It = m2 * L * L / 12.0, It_dot = m2 * L * dL / 6.0;
+    double mass[3] = {P[P_M1], m2, pm->inertial.v};
+    double mass_rate[3] = {0.0, 0.0, pm->inertial.d};
+    double inertia[3][9], inertia_rate[3][9];
+    for (int i = 0; i < 9; ++i) {
+        inertia[0][i] = P[P_I1 + i];
+        inertia[1][i] = inertia[2][i] = 0.0;
+        inertia_rate[0][i] = inertia_rate[1][i] = inertia_rate[2][i] = 0.0;
+    }
+    inertia[1][4] = inertia[1][8] = It; /* Eq. 30 */
+    inertia[2][0] = pm->Ixx.v;          /* Eqs. 31-32 */
+    inertia[2][4] = pm->Iyy.v;
+    inertia[2][8] = pm->Izz.v;
+    inertia_rate[1][4] = inertia_rate[1][8] = It_dot;
+    inertia_rate[2][0] = pm->Ixx.d;
+    inertia_rate[2][4] = pm->Iyy.d;
+    inertia_rate[2][8] = pm->Izz.d;
+    double material[3] = {P[P_M1], m2, pm->material.v};
+    double offset = pm->material_cg.v - pm->L_cm.v;
+    double kp[7] = {P[P_RJ1], P[P_RJ1 + 1], P[P_RJ1 + 2], pm->L_cm.v, L_x0, L_t, pm->L_cm.dd};
+    double L_cm = kp[3];
+
+    /* kinematics */
+    prps_kinematics(1, x, x + NQ, kp, 0, 0, 0, o);
+    const double *C1 = o + PRPS_OFF_C_NB, *C2 = C1 + 9, *C3 = C1 + 18;
+    const double *pts = o + PRPS_OFF_POINTS;
+    const double *Om = o + PRPS_OFF_OMEGA_P, *V = o + PRPS_OFF_V_P;
+
+    /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, and its LU factors */
+    double A[NQ * NQ], IOm[9 * NQ], mV[9 * NQ];
+    int piv[NQ];
+    for (int k = 0; k < 3; ++k) {
+        const double *I = inertia[k];
+        for (int i = 0; i < 3; ++i)
+            for (int n = 0; n < NQ; ++n) {
+                IOm[(3 * k + i) * NQ + n] = I[3 * i] * Om[(3 * k) * NQ + n]
+                                            + I[3 * i + 1] * Om[(3 * k + 1) * NQ + n]
+                                            + I[3 * i + 2] * Om[(3 * k + 2) * NQ + n];
+                mV[(3 * k + i) * NQ + n] = mass[k] * V[(3 * k + i) * NQ + n];
+            }
+    }
+    for (int i = 0; i < NQ * NQ; ++i) A[i] = 0.0;
+    for (int r = 0; r < 9; ++r) {
+        const double *omr = Om + r * NQ, *iomr = IOm + r * NQ, *vr = V + r * NQ, *mvr = mV + r * NQ;
+        for (int m = 0; m < NQ; ++m) {
+            double a = omr[m], b = vr[m];
+            double *Am = A + m * NQ;
+            if (a != 0.0)
+                for (int n = m; n < NQ; ++n) Am[n] += a * iomr[n];
+            if (b != 0.0)
+                for (int n = m; n < NQ; ++n) Am[n] += b * mvr[n];
+        }
+    }
+    for (int m = 0; m < NQ; ++m)
+        for (int n = 0; n < m; ++n) A[m * NQ + n] = A[n * NQ + m];
+    if (lu_factor(A, NQ, piv)) return ST_SINGULAR_MASS;
+
+    /* loads: gravity (Eq. 22), riser (Eq. 23) */
+    double Fb[3][3] = {{0}}, Mb[3][3] = {{0}};
+    double Fg[3][3];
+    for (int k = 0; k < 3; ++k) {
+        Fg[k][0] = -P[P_G] * material[k];
+        Fg[k][1] = Fg[k][2] = 0.0;
+    }
+    double T = P[P_K] * (L - P[P_L0]) + P[P_ZETA] * dL;
+    if (F[F_TENSION_ONLY]) T = L > P[P_L0] ? (T < 0.0 ? 0.0 : T) : 0.0;
+    {
+        double x2[3] = {C2[0], C2[3], C2[6]};
+        double f1[3], f1_b1[3], f3_b3[3], g3[3];
+        for (int i = 0; i < 3; ++i) f1[i] = T * x2[i];
+        matTvec(C1, f1, f1_b1);
+        cross(P + P_RJ1, f1_b1, Mb[0]);
+        matTvec(C3, f1, f3_b3);
+        for (int i = 0; i < 3; ++i) f3_b3[i] = -f3_b3[i];
+        Mb[2][1] = L_cm * f3_b3[2];
+        Mb[2][2] = -L_cm * f3_b3[1];
+        matTvec(C3, Fg[2], g3); /* the parachute's weight at its material CG */
+        Mb[2][1] -= offset * g3[2];
+        Mb[2][2] += offset * g3[1];
+        for (int i = 0; i < 3; ++i) {
+            Fb[0][i] = Fg[0][i] + f1[i];
+            Fb[1][i] = Fg[1][i] + 0.0;
+            Fb[2][i] = Fg[2][i] + -f1[i];
+        }
+    }
+    /* aerodynamics (Eq. 25) */
+    if (F[F_PAY_AERO]) {
+        double r_b[3] = {P[P_PAY_CP], P[P_PAY_CP] * 0.0, P[P_PAY_CP] * 0.0}, pos[3], v_b[3], fa[3], ma[3], fn[3];
+        air_velocity(c, o, 0, r_b, 0.0, pos, v_b);
+        aero_load(c, F + F_POLY, P[P_PAY_S], P[P_PAY_L], v_b, density(c, pos[0]), P[P_PAY_CP],
+                  1.0, 1.0, fa, ma);
+        matvec(C1, fa, fn);
+        for (int i = 0; i < 3; ++i) {
+            Fb[0][i] += fn[i];
+            Mb[0][i] += ma[i];
+        }
+    }
+    if (F[F_PAR_AERO]) {
+        const jet f = ts->f, s = ts->s;
+        double cp_x = f.v * P[P_PAR_CP] - L_cm;
+        double r_b[3] = {cp_x, cp_x * 0.0, cp_x * 0.0}, pos[3], v_b[3], fa[3], ma[3], fn[3];
+        double L_cm_rate = L_x0 * x[NQ + 8] + L_t;
+        air_velocity(c, o, 2, r_b, f.d * P[P_PAR_CP] - L_cm_rate, pos, v_b);
+        double wake = 1.0;
+        if (F[F_WAKE]) { /* Eqs. 26-27 */
+            double canopy[3], v_n[3], z = 0.0;
+            double fl = f.v * P[P_L1];
+            for (int i = 0; i < 3; ++i) canopy[i] = pts[9 + i] + fl * C3[3 * i];
+            matvec(C3, v_b, v_n);
+            double nrm = sqrt(v_n[0] * v_n[0] + v_n[1] * v_n[1] + v_n[2] * v_n[2]);
+            double den = nrm < 1e-12 ? 1e-12 : nrm;
+            if (nrm != nrm) den = nrm;
+            for (int i = 0; i < 3; ++i) z += (canopy[i] - pts[i]) * (-v_n[i] / den);
+            double D = P[P_DB];
+            wake = pressure_ratio(P[P_RC] * s.v / D, z / D, P[P_WAKE_A], P[P_WAKE_K], P[P_WAKE_M],
+                                  P[P_WAKE_N]);
+        }
+        aero_load(c, F + F_POLY + 6, P[P_PAR_S], P[P_PAR_L], v_b, density(c, pos[0]), cp_x, s.v,
+                  wake, fa, ma);
+        matvec(C3, fa, fn);
+        for (int i = 0; i < 3; ++i) {
+            Fb[2][i] += fn[i];
+            Mb[2][i] += ma[i];
+        }
+    }
+    /* joint J2: line twist, and the alignment spring while deploying (Model._joint_j2) */
+    {
+        double k_tw = P[P_TW_K], c_tw = P[P_TW_C];
+        double Q[3] = {0.0, -k_tw * x[6] - c_tw * x[NQ + 6], 0.0};
+        int active = 1;
+        if (ts->deploying) {
+            double w = P[P_AL_W], zeta = P[P_AL_Z];
+            for (int j = 0; j < 3; ++j) {
+                double e[NQ] = {0};
+                e[5 + j] = 1.0;
+                lu_solve(A, NQ, piv, e); /* column 5 + j of M^-1 */
+                double m_eff = 1.0 / e[5 + j];
+                double kj = m_eff * w * w;
+                double cj = 2.0 * zeta * m_eff * w;
+                Q[j] = Q[j] - kj * x[5 + j] - cj * x[NQ + 5 + j];
+            }
+        } else if (k_tw == 0.0 && c_tw == 0.0) {
+            active = 0;
+        }
+        if (active) {
+            double G[9], tau[3] = {Q[0], Q[1], Q[2]}, C23[9], t2[3];
+            int gp[3];
+            for (int i = 0; i < 3; ++i)
+                for (int j = 0; j < 3; ++j) G[3 * i + j] = Om[(6 + j) * NQ + 5 + i]; /* Gamma_3^T */
+            if (lu_factor(G, 3, gp)) return ST_SINGULAR_GAMMA3;
+            lu_solve(G, 3, gp, tau);
+            for (int i = 0; i < 3; ++i)
+                for (int j = 0; j < 3; ++j)
+                    C23[3 * i + j] = C2[i] * C3[j] + C2[3 + i] * C3[3 + j] + C2[6 + i] * C3[6 + j];
+            matvec(C23, tau, t2);
+            for (int i = 0; i < 3; ++i) {
+                Mb[2][i] += tau[i];
+                Mb[1][i] -= t2[i];
+            }
+        }
+    }
+    /* Eq. 24: generalized thrust, the captured air's momentum, at O3 */
+    {
+        double wv[3];
+        wind(c, pts[12], wv);
+        for (int i = 0; i < 3; ++i) Fb[2][i] += mass_rate[2] * wv[i];
+    }
+
+    /* Eq. 3's right side */
+    double moment[9], force[9], b[NQ];
+    for (int k = 0; k < 3; ++k) {
+        const double *w = o + PRPS_OFF_OMEGA + 3 * k;
+        double Iw[3], Ia[3], Idw[3], wIw[3];
+        matvec(inertia[k], w, Iw);
+        matvec(inertia[k], o + PRPS_OFF_ALPHA_R + 3 * k, Ia);
+        matvec(inertia_rate[k], w, Idw);
+        cross(w, Iw, wIw);
+        const double *vk = o + PRPS_OFF_V + 3 * k, *ak = o + PRPS_OFF_A_R + 3 * k;
+        for (int i = 0; i < 3; ++i) {
+            moment[3 * k + i] = Mb[k][i] - Ia[i] - Idw[i] - wIw[i];
+            force[3 * k + i] = Fb[k][i] - mass_rate[k] * vk[i] - mass[k] * ak[i];
+        }
+    }
+    for (int n = 0; n < NQ; ++n) b[n] = 0.0;
+    for (int r = 0; r < 9; ++r) {
+        const double *omr = Om + r * NQ, *vr = V + r * NQ;
+        double mr = moment[r], fr = force[r];
+        for (int n = 0; n < NQ; ++n) b[n] += omr[n] * mr + vr[n] * fr;
+    }
+    lu_solve(A, NQ, piv, b);
+    for (int i = 0; i < NQ; ++i) {
+        dx[i] = o[PRPS_OFF_QDOT + i];
+        dx[NQ + i] = b[i];
+    }
+    return ST_OK;
+}
+
+/* ---- batch driver ------------------------------------------------------------------------ */
+typedef struct {
+    const prps_ctx *c;
+    const tstate *ts;
+    const double *x;
+    double *dx;
+    int *status;
+    long n;
+    long bad;
+} chunk;
+
+static void run_chunk(chunk *ch)
+{
+    long bad = 0;
+    for (long i = 0; i < ch->n; ++i) {
+        double *d = ch->dx + i * NX;
+        int st = eval_one(ch->c, ch->ts, ch->x + i * NX, d);
+        ch->status[i] = st;
+        if (st) {
+            bad++;
+            for (int j = 0; j < NX; ++j) d[j] = NAN;
+        }
+    }
+    ch->bad = bad;
+}
+
+static void *run_chunk_thread(void *arg)
+{
+    run_chunk((chunk *)arg);
+    return NULL;
+}
+
+#define PRPS_MAX_THREADS 64
+#define PRPS_MIN_CHUNK 128 /* states per thread below which threads do not pay */
+
+prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const double *wind_,
+                       const double *aero)
+{
+    prps_ctx *c = (prps_ctx *)malloc(sizeof(prps_ctx));
+    if (!c) return NULL;
+    c->P = P;
+    c->F = F;
+    c->atm = atm;
+    c->wind = wind_;
+    c->aero = aero;
+    return c;
+}
+
+void prps_rhs_free(prps_ctx *c) { free(c); }
+
+/* dx (n x 24) = f(t, x (n x 24)); status[i] = 0 or a singular-matrix code. Returns the number
+   of states that failed (their dx is NaN). Up to nthreads threads share a large batch. */
+long prps_rhs_eval(const prps_ctx *c, long n, double t, const double *x, double *dx, int *status,
+                   int nthreads)
+{
+    tstate ts;
+    schedule(c, t, &ts);
+    if (!c->F[F_VARIABLE]) constant_parachute(c->P, &ts.pm);
+    else if (!c->F[F_RHO_VARIES]) parachute(c->P, ts.s, J(c->P[P_RHO_FROZEN]), ts.f, &ts.pm);
+    ts.pm_fixed = !(c->F[F_VARIABLE] && c->F[F_RHO_VARIES]);
+
+    long nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
+    if (nt > n / PRPS_MIN_CHUNK) nt = n / PRPS_MIN_CHUNK;
+    if (nt < 1) nt = 1;
+    chunk ch[PRPS_MAX_THREADS];
+    pthread_t th[PRPS_MAX_THREADS];
+    int started[PRPS_MAX_THREADS];
+    long per = n / nt, rem = n % nt, start = 0;
+    for (long k = 0; k < nt; ++k) {
+        long m = per + (k < rem ? 1 : 0);
+        ch[k].c = c;
+        ch[k].ts = &ts;
+        ch[k].x = x + start * NX;
+        ch[k].dx = dx + start * NX;
+        ch[k].status = status + start;
+        ch[k].n = m;
+        ch[k].bad = 0;
+        start += m;
+    }
+    for (long k = 1; k < nt; ++k)
+        started[k] = pthread_create(&th[k], NULL, run_chunk_thread, &ch[k]) == 0;
+    run_chunk(&ch[0]);
+    long bad = ch[0].bad;
+    for (long k = 1; k < nt; ++k) {
+        if (started[k]) pthread_join(th[k], NULL);
+        else run_chunk(&ch[k]); /* no thread: do it here */
+        bad += ch[k].bad;
+    }
+    return bad;
+}
