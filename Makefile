@@ -10,7 +10,7 @@ export PYTHONHASHSEED = 0
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,plot,bench]"
+	$(PY) -m pip install --quiet -e ".[test,plot,bench,dask]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -9,6 +9,7 @@ Every error is a :class:`CaseError` whose one-line message names the file, the k
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import tomllib
 from collections.abc import Callable
@@ -48,6 +49,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "case": {
         "name": _k("str", "", "", "Case name (default: the file's stem)."),
         "description": _k("str", "", "", "Free text."),
+        "extends": _k("str", "", "", "Another case file (relative to this one) whose tables this "
+                      "file's keys override (e.g. a dispersed variant of a nominal case)."),
     },
     "environment": {
         "gravity": _k("float", 9.80665, "m/s^2", "Gravity along -X_N (Eq. 22; Table 1).", check=_POS),
@@ -219,6 +222,7 @@ class Case:
 
     source: str
     sections: MappingProxyType = field(repr=False)
+    raw_json: str = field(default="{}", repr=False)  # the file's tables as read (extends merged)
 
     def __getitem__(self, section: str) -> MappingProxyType:
         return self.sections[section]
@@ -226,6 +230,15 @@ class Case:
     @property
     def name(self) -> str:
         return self.sections["case"]["name"]
+
+    @property
+    def dispersions(self) -> dict[str, Any]:
+        """The raw [dispersions] table ({} if none); parsed by :mod:`prps.dispersion`."""
+        return self.raw().get("dispersions", {})
+
+    def raw(self) -> dict[str, Any]:
+        """A fresh copy of the tables as read (with ``extends`` merged, overrides applied)."""
+        return json.loads(self.raw_json)
 
     def resolved(self) -> dict[str, dict[str, Any]]:
         """Every key with its value, defaults filled in (plain Python types)."""
@@ -319,6 +332,10 @@ def validate(data: dict[str, Any], source: str = "<case>") -> Case:
     """Check a parsed case table against :data:`SCHEMA` and return the frozen :class:`Case`."""
     sections: dict[str, MappingProxyType] = {}
     for sec in data:
+        if sec == "dispersions":  # checked by prps.dispersion.parse
+            if not isinstance(data[sec], dict):
+                raise CaseError(f"{source}: [dispersions] must be a table, got {data[sec]!r}")
+            continue
         if sec not in SCHEMA:
             raise CaseError(f"{source}: {_unknown('section', sec, list(SCHEMA))}")
         if not isinstance(data[sec], dict):
@@ -339,7 +356,11 @@ def validate(data: dict[str, Any], source: str = "<case>") -> Case:
                 out[key] = spec.default
         sections[sec] = out
     _cross_checks(sections, source)
-    return Case(source, _freeze({s: _freeze(v) for s, v in sections.items()}))
+    try:
+        raw = json.dumps(data, sort_keys=True, allow_nan=True)
+    except (TypeError, ValueError) as e:
+        raise CaseError(f"{source}: cannot hold the case's tables ({e})") from None
+    return Case(source, _freeze({s: _freeze(v) for s, v in sections.items()}), raw)
 
 
 def _cross_checks(s: dict[str, dict[str, Any]], source: str) -> None:
@@ -464,6 +485,19 @@ def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = No
         One line naming the file, the key and the offending value.
     """
     path = Path(path)
+    data = read_tables(path)
+    for sec, kv in (overrides or {}).items():
+        data.setdefault(sec, {}).update(kv)
+    return validate(data, str(path))
+
+
+_PATH_KEYS = (("wind", "file"), ("environment", "atmosphere_table"))
+
+
+def read_tables(path: Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A case file's tables, with ``[case] extends`` merged in (the file's keys win) and the
+    base's file paths made relative to this file's folder."""
+    path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
@@ -472,9 +506,26 @@ def load_case(path: str | Path, overrides: dict[str, dict[str, Any]] | None = No
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise CaseError(f"{path}: not valid TOML ({e})") from None
-    for sec, kv in (overrides or {}).items():
-        data.setdefault(sec, {}).update(kv)
-    return validate(data, str(path))
+    base_name = data.get("case", {}).get("extends", "") if isinstance(data.get("case"), dict) else ""
+    if not base_name:
+        return data
+    if not isinstance(base_name, str):
+        raise CaseError(f"{path}: [case] extends must be a string, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in _seen or base_path == path.resolve():
+        raise CaseError(f"{path}: [case] extends {base_name!r} makes a cycle")
+    base = read_tables(base_path, _seen + (path.resolve(),))
+    for sec, key in _PATH_KEYS:
+        v = base.get(sec, {}).get(key)
+        if v:
+            base[sec][key] = str((base_path.parent / v).resolve())
+    for sec, kv in data.items():
+        if isinstance(kv, dict) and isinstance(base.get(sec), dict):
+            base[sec] = {**base[sec], **kv}
+        else:
+            base[sec] = kv
+    base.setdefault("case", {})["extends"] = ""
+    return base
 
 
 def bare_case(g: float, m1: float, I1xx: float, I1yy: float, I1zz: float, m2: float, m3: float,

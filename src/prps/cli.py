@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from importlib import resources
 from pathlib import Path
@@ -124,7 +125,11 @@ def derived(model: Model) -> dict[str, float]:
 def cmd_check(args: argparse.Namespace) -> int:
     path = resolve_case_path(args.case)
     case = load_case(path)
+    from prps import dispersion
+
+    n_disp = len(dispersion.parse(case))
     d = derived(Model(case, backend="numpy"))
+    d["dispersed_inputs"] = n_disp
     print(resolved_toml(case), end="")
     print("\n# derived at t = 0 (prps check)")
     for k, v in d.items():
@@ -137,6 +142,46 @@ def cmd_cases(args: argparse.Namespace) -> int:
     for name, path in bundled_cases().items():
         desc = load_case(path)["case"]["description"]
         print(f"{name:<28} {desc}")
+    return 0
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from prps import dispersion
+    from prps.montecarlo import RunsProgress, Study
+
+    path = resolve_case_path(args.case)
+    case = load_case(path)
+    if not dispersion.parse(case):
+        raise CaseError(f"{path}: has no [dispersions] table (see docs/cases.md, Dispersions)")
+    if args.runs < 1 or args.batch_size < 1 or args.workers < 1:
+        raise CaseError(f"{path}: --runs, --batch-size and --workers must be >= 1")
+    outdir = Path(args.output) if args.output else Path("out") / f"{case.name}_mc"
+    study = Study(case, args.runs, args.seed, outdir, args.batch_size, args.workers,
+                  args.scheduler, args.backend)
+    progress = RunsProgress(enabled=False if args.quiet else None)
+    t0 = __import__("time").perf_counter()
+    try:
+        rows = study.run(resume=args.resume, progress=progress)
+    finally:
+        progress.close()
+    wall = __import__("time").perf_counter() - t0
+    stats = json.loads((outdir / "stats.json").read_text())
+    figs = ""
+    try:
+        from prps.plots import plot_study
+
+        figs = f", figures/ ({len(plot_study(outdir))} PNGs)"
+    except ImportError:
+        figs = " (figures: pip install 'prps[plot]')"
+    if not args.quiet:
+        o = stats["outcomes"]
+        print(f"study       {case.name}: {len(rows)} runs ({stats['ok']} ok), seed {args.seed}, "
+              f"{wall:.1f} s wall, {len(rows) / max(wall, 1e-9):.2f} runs/s")
+        for k in ("landing_east_m", "landing_north_m", "peak_riser_tension_N", "max_alpha_par_deg"):
+            if o[k].get("n"):
+                print(f"  {k:<24} mean {o[k]['mean']:.5g} +- {o[k]['se_mean']:.2g}, sigma "
+                      f"{o[k]['sigma']:.4g}, p95 {o[k]['p95']:.5g}")
+        print(f"output      {outdir}/ (runs.csv, stats.json, study.json{figs})")
     return 0
 
 
@@ -165,6 +210,23 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=ex, epilog="example:\n  prps check end_to_end")
     check.add_argument("case", help="case file (.toml) or the name of a bundled case")
     check.set_defaults(func=cmd_check)
+    mc = sub.add_parser("montecarlo", help="a dispersion study: many runs with drawn inputs",
+                        formatter_class=ex,
+                        epilog="examples:\n  prps montecarlo end_to_end_dispersed --runs 200 --seed 1\n"
+                        "  prps montecarlo end_to_end_dispersed --runs 200 --seed 1 --resume\n"
+                        "  prps montecarlo end_to_end_dispersed --runs 1000 --scheduler tcp://127.0.0.1:8786")
+    mc.add_argument("case", help="case file (.toml) with a [dispersions] table, or a bundled case")
+    mc.add_argument("--runs", type=int, required=True, help="number of runs")
+    mc.add_argument("--seed", type=int, default=0, help="the study's seed (default 0)")
+    mc.add_argument("-o", "--output", help="study folder (default out/<case>_mc/)")
+    mc.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="local processes (default: one per core)")
+    mc.add_argument("--scheduler", help="a Dask scheduler address (needs prps[dask])")
+    mc.add_argument("--batch-size", type=int, default=8, help="runs per task (default 8)")
+    mc.add_argument("--resume", action="store_true", help="finish a study that was stopped")
+    mc.add_argument("--backend", choices=("numpy", "c"), default="numpy")
+    mc.add_argument("--quiet", action="store_true")
+    mc.set_defaults(func=cmd_montecarlo)
     cases = sub.add_parser("cases", help="list the bundled cases", formatter_class=ex,
                            epilog="example:\n  prps cases")
     cases.set_defaults(func=cmd_cases)

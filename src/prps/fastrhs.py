@@ -37,6 +37,7 @@ from prps_generated import layout
 __all__ = ["FastRhs", "NoCompilerError", "build_library", "fast_rhs", "source", "CompileError"]
 
 N_X = 2 * len(layout.Q_NAMES)
+_F8 = np.dtype(float)
 
 #: Layout of the packed double parameters: (name, size), in the order of enum P_* in the C file.
 P_LAYOUT = (
@@ -68,7 +69,7 @@ _OFFSET_MACROS = {"C_NB": "C_NB", "points": "POINTS", "omega": "OMEGA", "Omega":
                   "alpha_r": "ALPHA_R", "v": "V", "V": "V_P", "a_r": "A_R", "qdot": "QDOT"}
 _EXPECTED_SHAPES = {"C_NB": (9, 3), "points": (15, 1), "omega": (9, 1), "Omega": (9, 12),
                     "alpha_r": (9, 1), "v": (9, 1), "V": (9, 12), "a_r": (9, 1), "qdot": (12, 1)}
-_FLAGS = ["-O2", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-D_POSIX_C_SOURCE=200809L",
+_FLAGS = ["-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-D_POSIX_C_SOURCE=200809L",
           "-pthread"]
 _STATUS_TEXT = {1: "singular generalized mass matrix (Eq. 3)",
                 2: "singular Gamma_3 (the parachute's joint angles, phi_par = +-90 deg)"}
@@ -208,8 +209,8 @@ class FastRhs:
 
     def __call__(self, t: float, x) -> np.ndarray:
         """dx/dt = [q_dot, u_dot] at time t (one value for the batch), shaped like x."""
-        if type(x) is np.ndarray and x.shape == (N_X,):
-            self._x1[:] = x  # copies and converts (raises for complex, as float() would)
+        if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (N_X,):
+            self._x1[:] = x
             if self._eval(self._ctx, 1, t, self._px1, self._pdx1, self._pst, 1):
                 self._raise(1)
             return self._dx1.copy()

@@ -387,3 +387,57 @@ def main_plot(outdir: str | Path, figdir: str | Path | None = None) -> int:
     for p in paths:
         print(p)
     return 0
+
+
+# -- dispersion studies -----------------------------------------------------------------------
+
+def plot_study(outdir: str | Path) -> list[Path]:
+    """Figures of a Monte Carlo study folder: the landing footprint with its 1-2-3 sigma
+    ellipses over the nominal ground track, and histograms of the peak loads and angles."""
+    import csv
+    import json
+    import math
+
+    outdir = Path(outdir)
+    figdir = outdir / "figures"
+    figdir.mkdir(exist_ok=True)
+    with (outdir / "runs.csv").open(newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["status"] == "ok"]
+    stats = json.loads((outdir / "stats.json").read_text())
+    col = lambda k: np.array([float(r[k]) for r in rows])  # noqa: E731
+    written = []
+    fig, (ax,) = _new_figure(size=(7, 6))
+    nominal = outdir / "nominal.npz"
+    if nominal.exists():
+        nom = np.load(nominal)
+        ax.plot(nom["O1_east"], nom["O1_north"], color="0.4", lw=1, label="nominal ground track")
+    if rows:
+        ax.plot(col("landing_east_m"), col("landing_north_m"), ".", ms=4, label="landing points")
+    ell = stats.get("landing_ellipses")
+    if ell:
+        cov = np.array(ell["covariance_m2"])
+        w, v = np.linalg.eigh(cov)
+        a = np.linspace(0, 2 * math.pi, 200)
+        for k, ls in ((1, "-"), (2, "--"), (3, ":")):
+            pts = (v @ (k * np.sqrt(np.maximum(w, 0))[:, None] * np.array([np.cos(a), np.sin(a)])))
+            ax.plot(ell["centre_east_m"] + pts[0], ell["centre_north_m"] + pts[1], "k", ls=ls, lw=1,
+                    label=f"{k} sigma ({100 * ell[f'{k}sigma']['inside_fraction']:.0f} % of runs)")
+    ax.set_xlabel(_label("east", "m"))
+    ax.set_ylabel(_label("north", "m"))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{outdir.name}: landing footprint, {len(rows)} runs")
+    written.append(_finish(fig, figdir / "footprint.png"))
+    fig, axes = _new_figure(2, 2, size=(9, 7))
+    for ax, (key, what, unit, scale) in zip(axes, (
+            ("peak_riser_tension_N", "peak riser tension", "kN", 1e3),
+            ("peak_payload_aero_load_N", "peak payload aerodynamic load", "kN", 1e3),
+            ("max_alpha_pay_deg", "max payload angle of attack", "deg", 1.0),
+            ("max_alpha_par_deg", "max parachute angle of attack", "deg", 1.0)), strict=True):
+        if rows:
+            ax.hist(col(key) / scale, bins=max(5, int(math.sqrt(len(rows)))), color="C0", alpha=0.8)
+        ax.set_xlabel(_label(what, unit))
+        ax.set_ylabel(_label("runs", "-"))
+    fig.suptitle(f"{outdir.name}: peak loads and angles, {len(rows)} runs")
+    written.append(_finish(fig, figdir / "peaks.png"))
+    return written

@@ -13,6 +13,7 @@ from prps.model import Model
 from prps.state import ALTITUDE, INDEX, X_NAMES
 
 SINGULAR_MARGIN_DEG = 0.5  # stop this close to an Euler-angle singularity
+MIN_RISER_LENGTH = 0.1  # m: J1 and J2 (nearly) meet, the riser direction is undefined
 
 #: splashdown: the payload's mass centre reaches the ground, x0 = 0 (the runs' end).
 SPLASHDOWN = Event("splashdown", lambda t, x: x[ALTITUDE], terminal=True, direction=-1.0)
@@ -48,6 +49,12 @@ def state_problem(t: float, x: np.ndarray) -> str | None:
     if not np.all(np.isfinite(x)):
         bad = [X_NAMES[i] for i in np.flatnonzero(~np.isfinite(x))]
         return f"non-finite state ({', '.join(bad)}) at t = {t:.6g} s"
+    if x[INDEX["L_riser"]] < MIN_RISER_LENGTH:
+        return (f"riser length {x[INDEX['L_riser']]:.3g} m at t = {t:.6g} s: the parachute fell back "
+                f"onto the payload (the model needs L_riser > {MIN_RISER_LENGTH} m)")
+    big = [n for n in X_NAMES[:8] if abs(x[INDEX[n]]) > 1e3]
+    if big:
+        return f"diverged ({big[0]} = {x[INDEX[big[0]]]:.3g} rad) at t = {t:.6g} s"
     lim = math.radians(90.0 - SINGULAR_MARGIN_DEG)
     for name, what in (("psi_pay", "payload Y-Z-X sequence"), ("phi_par", "Gamma_3")):
         if abs(x[INDEX[name]]) > lim:

@@ -88,6 +88,11 @@ typedef struct {
     const double *atm;
     const double *wind;
     const double *aero;
+    /* Structural non-zeros of the kernel's Omega and V (rows of 12), found once by evaluating it
+       at NaN: an entry that stays 0 is the literal 0.0 of the generated code. */
+    int om_n[9], om_c[9][NQ]; /* non-zero columns of each row of Omega */
+    int ob_n[3], ob_c[3][NQ]; /* of each body's three rows together (the pattern of I Omega) */
+    int v_n[9], v_c[9][NQ];   /* of each row of V */
 } prps_ctx;
 
 /* ---- jets (jet.py): value, first and second time rate ------------------------------------ */
@@ -134,30 +139,45 @@ typedef struct {
     jet inertial, material, included, apparent, L_cm, material_cg, Ixx, Iyy, Izz;
 } pmass;
 
-static void parachute(const double *P, jet size, jet rho, jet f, pmass *pm)
+/* The parts that depend on the canopy's size and the deployed fraction only (time), computed
+   once per call; parachute() below adds the density's. Same operations, same order as Python. */
+typedef struct {
+    jet f, r, h, pack, lines_cg, sin2, cos2, span, fL, Ixx_lines, R0_5;
+} pgeom;
+
+static void parachute_geometry(const double *P, jet size, jet f, pgeom *g)
 {
-    const double mC = P[P_MC], mL = P[P_ML], Ls = P[P_LS], L1 = P[P_L1];
+    const double mL = P[P_ML], Ls = P[P_LS], L1 = P[P_L1];
+    g->f = f;
+    g->r = jmul(size, J(P[P_RC]));
+    g->h = jmul(size, J(P[P_HC]));
+    jet beta = jasin(jdiv(g->r, J(Ls)));
+    g->span = jmul(jmul(f, J(Ls)), jcos(beta));
+    g->pack = jmul(f, J(L1));
+    g->lines_cg = jadd(jmul(f, jmul(g->span, J(0.5))), jmul(jsub(J(1.0), f), g->pack));
+    g->sin2 = jmul(jdiv(g->r, J(Ls)), jdiv(g->r, J(Ls)));
+    g->cos2 = jsub(J(1.0), g->sin2);
+    g->fL = jmul(f, J(Ls));
+    g->Ixx_lines = jdiv(jmul(jmul(jmul(jmul(jmul(f, f), f), J(mL)), g->r), g->r), J(3.0));
+    g->R0_5 = jpow(jmul(size, J(P[P_R0])), 5.0);
+}
+
+static void parachute(const double *P, const pgeom *g, jet rho, pmass *pm)
+{
+    const double mC = P[P_MC], mL = P[P_ML];
     const double alpha_0 = P[P_ALPHA0], inc = P[P_INC], app = P[P_APP];
-    jet r = jmul(size, J(P[P_RC]));
-    jet h = jmul(size, J(P[P_HC]));
-    jet beta = jasin(jdiv(r, J(Ls)));
-    jet span = jmul(jmul(f, J(Ls)), jcos(beta));
-    jet pack = jmul(f, J(L1));
-    jet lines_cg = jadd(jmul(f, jmul(span, J(0.5))), jmul(jsub(J(1.0), f), pack));
+    const jet f = g->f, r = g->r, h = g->h, pack = g->pack, lines_cg = g->lines_cg;
     jet m_I = jmul(jmul(jmul(jmul(rho, J((2.0 / 3.0) * PI_)), r), r), h);
     jet m_A = jmul(m_I, J(alpha_0 / (2.0 - alpha_0)));
     jet num = jadd(jadd(jmul(lines_cg, J(mL)), jmul(pack, J(mC))), jmul(jmul(m_I, J(inc)), pack));
     jet L_cm = jdiv(num, jadd(jmul(m_I, J(inc)), J(mL + mC)));
-    jet sin2 = jmul(jdiv(r, J(Ls)), jdiv(r, J(Ls)));
-    jet cos2 = jsub(J(1.0), sin2);
-    jet d_deployed = jsub(jmul(span, J(0.5)), L_cm);
+    jet d_deployed = jsub(jmul(g->span, J(0.5)), L_cm);
     jet d_packed = jsub(pack, L_cm);
     jet d2 = jmul(d_packed, d_packed);
-    jet fL = jmul(f, J(Ls));
-    jet Ixx = jdiv(jmul(jmul(jmul(jmul(jmul(f, f), f), J(mL)), r), r), J(3.0));
+    jet Ixx = g->Ixx_lines;
     jet Iyy = jadd(
         jmul(jmul(f, J(mL)),
-             jadd(jmul(jmul(fL, fL), jadd(jdiv(cos2, J(12.0)), jdiv(sin2, J(6.0)))),
+             jadd(jmul(jmul(g->fL, g->fL), jadd(jdiv(g->cos2, J(12.0)), jdiv(g->sin2, J(6.0)))),
                   jmul(d_deployed, d_deployed))),
         jmul(jmul(jsub(J(1.0), f), J(mL)), d2));
     Ixx = jadd(Ixx, jmul(jmul(r, J((2.0 / 3.0) * mC)), r));
@@ -166,7 +186,7 @@ static void parachute(const double *P, jet size, jet rho, jet f, pmass *pm)
     Ixx = jadd(Ixx, jmul(jmul(jmul(m_I, J(inc * (2.0 / 5.0))), r), r));
     Iyy = jadd(Iyy, jmul(jmul(m_I, J(inc)),
                          jadd(jadd(jdiv(jmul(r, r), J(5.0)), jmul(jmul(h, J(19.0 / 320.0)), h)), d2)));
-    jet R0_5 = jpow(jmul(size, J(P[P_R0])), 5.0);
+    jet R0_5 = g->R0_5;
     Ixx = jadd(Ixx, jmul(jmul(rho, J(app * 0.063)), R0_5));
     Iyy = jadd(Iyy, jmul(jadd(jmul(jmul(rho, J(0.042)), R0_5), jmul(m_A, d2)), J(app)));
     pm->inertial = jadd(jadd(jmul(m_I, J(inc)), J(mC + mL)), jmul(m_A, J(app)));
@@ -211,8 +231,8 @@ static jet growth(const double *P, double t, double t0, double dur, double a0, d
 typedef struct {
     jet f, s;      /* deployed fraction, canopy size */
     int deploying; /* t < t_stretch */
-    int pm_fixed;  /* pm below holds for every state of this call */
-    pmass pm;
+    pgeom geom;    /* the parachute's time-only geometry */
+    pmass pm;      /* the parachute's mass properties when they do not depend on the state */
 } tstate;
 
 static void schedule(const prps_ctx *c, double t, tstate *ts)
@@ -448,6 +468,66 @@ static void lu_solve(const double *A, int n, const int *piv, double *b)
     }
 }
 
+/* The same for Eq. 3's 12 x 12 (sizes known to the compiler), keeping the reciprocals of U's
+   diagonal for the solves. */
+static int lu12(double *A, int *piv, double *invd)
+{
+    for (int k = 0; k < NQ; ++k) {
+        int p = k;
+        double best = fabs(A[k * NQ + k]);
+        for (int i = k + 1; i < NQ; ++i) {
+            double a = fabs(A[i * NQ + k]);
+            if (a > best) { best = a; p = i; }
+        }
+        piv[k] = p;
+        if (p != k) {
+            double *rk = A + k * NQ, *rp = A + p * NQ;
+            for (int j = 0; j < NQ; ++j) {
+                double tmp = rk[j];
+                rk[j] = rp[j];
+                rp[j] = tmp;
+            }
+        }
+        const double *rk = A + k * NQ;
+        double d = rk[k];
+        if (d == 0.0) return 1;
+        double inv = 1.0 / d;
+        invd[k] = inv;
+        for (int i = k + 1; i < NQ; ++i) {
+            double *ri = A + i * NQ;
+            double l = ri[k] * inv;
+            ri[k] = l;
+            for (int j = k + 1; j < NQ; ++j) ri[j] -= l * rk[j];
+        }
+    }
+    return 0;
+}
+
+/* Solve with the factors for nrhs right-hand sides b[r * NQ + i] at once (column-oriented
+   substitutions: independent updates, so the right-hand sides and rows overlap in time). */
+static void lu12_solve(const double *A, const int *piv, const double *invd, double *b, int nrhs)
+{
+    for (int r = 0; r < nrhs; ++r) {
+        double *br = b + r * NQ;
+        for (int k = 0; k < NQ; ++k) {
+            int p = piv[k];
+            if (p != k) { double tmp = br[k]; br[k] = br[p]; br[p] = tmp; }
+        }
+    }
+    for (int j = 0; j < NQ - 1; ++j)
+        for (int i = j + 1; i < NQ; ++i) {
+            double l = A[i * NQ + j];
+            for (int r = 0; r < nrhs; ++r) b[r * NQ + i] -= l * b[r * NQ + j];
+        }
+    for (int j = NQ - 1; j >= 0; --j) {
+        for (int r = 0; r < nrhs; ++r) b[r * NQ + j] *= invd[j];
+        for (int i = 0; i < j; ++i) {
+            double u = A[i * NQ + j];
+            for (int r = 0; r < nrhs; ++r) b[r * NQ + i] -= u * b[r * NQ + j];
+        }
+    }
+}
+
 /* ---- aerodynamics (aero.aero_load) ------------------------------------------------------- */
 static double horner(const double *p, long n, double a)
 {
@@ -532,7 +612,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         double rho, d1, d2;
         density_derivatives(c, h, &rho, &d1, &d2);
         jet rj = {rho, d1 * xd, d2 * xd * xd};
-        parachute(P, ts->s, rj, ts->f, &pmv);
+        parachute(P, &ts->geom, rj, &pmv);
         pm = &pmv;
         double dLdrho = 0.0;
         if (P[P_INC] != 0.0) {
@@ -572,33 +652,58 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     const double *Om = o + PRPS_OFF_OMEGA_P, *V = o + PRPS_OFF_V_P;
 
     /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, and its LU factors */
+    /* Only structural non-zeros enter: the skipped products are 0 x (finite or not) exactly as
+       in the dense sums, except that a skipped 0 x NaN does not spread a NaN (it still reaches
+       the result through the entries that are not skipped). */
     double A[NQ * NQ], IOm[9 * NQ], mV[9 * NQ];
     int piv[NQ];
+    double invd[NQ];
     for (int k = 0; k < 3; ++k) {
         const double *I = inertia[k];
-        for (int i = 0; i < 3; ++i)
-            for (int n = 0; n < NQ; ++n) {
-                IOm[(3 * k + i) * NQ + n] = I[3 * i] * Om[(3 * k) * NQ + n]
-                                            + I[3 * i + 1] * Om[(3 * k + 1) * NQ + n]
-                                            + I[3 * i + 2] * Om[(3 * k + 2) * NQ + n];
-                mV[(3 * k + i) * NQ + n] = mass[k] * V[(3 * k + i) * NQ + n];
+        const double *O0 = Om + 3 * k * NQ, *O1 = O0 + NQ, *O2 = O1 + NQ;
+        for (int i = 0; i < 3; ++i) {
+            double *row = IOm + (3 * k + i) * NQ;
+            for (int jj = 0; jj < c->ob_n[k]; ++jj) {
+                int n = c->ob_c[k][jj];
+                row[n] = I[3 * i] * O0[n] + I[3 * i + 1] * O1[n] + I[3 * i + 2] * O2[n];
             }
+            const double *Vr = V + (3 * k + i) * NQ;
+            double *mrow = mV + (3 * k + i) * NQ;
+            for (int jj = 0; jj < c->v_n[3 * k + i]; ++jj) {
+                int n = c->v_c[3 * k + i][jj];
+                mrow[n] = mass[k] * Vr[n];
+            }
+        }
     }
     for (int i = 0; i < NQ * NQ; ++i) A[i] = 0.0;
-    for (int r = 0; r < 9; ++r) {
-        const double *omr = Om + r * NQ, *iomr = IOm + r * NQ, *vr = V + r * NQ, *mvr = mV + r * NQ;
-        for (int m = 0; m < NQ; ++m) {
-            double a = omr[m], b = vr[m];
-            double *Am = A + m * NQ;
-            if (a != 0.0)
-                for (int n = m; n < NQ; ++n) Am[n] += a * iomr[n];
-            if (b != 0.0)
-                for (int n = m; n < NQ; ++n) Am[n] += b * mvr[n];
+    for (int r = 0; r < 9; ++r) { /* upper triangle of sum_r Om[r]^T (I Om)[r] + V[r]^T (m V)[r] */
+        const int k = r / 3;
+        const double *omr = Om + r * NQ, *iomr = IOm + r * NQ;
+        const int *bc = c->ob_c[k], nb = c->ob_n[k];
+        for (int ia = 0; ia < c->om_n[r]; ++ia) {
+            int a = c->om_c[r][ia];
+            double oa = omr[a];
+            double *Aa = A + a * NQ;
+            for (int ib = 0; ib < nb; ++ib) {
+                int b = bc[ib];
+                if (b >= a) Aa[b] += oa * iomr[b];
+            }
+        }
+        const double *vr = V + r * NQ, *mvr = mV + r * NQ;
+        const int *vc = c->v_c[r], nv = c->v_n[r];
+        for (int ia = 0; ia < nv; ++ia) {
+            int a = vc[ia];
+            double va = vr[a];
+            double *Aa = A + a * NQ;
+            for (int ib = ia; ib < nv; ++ib) {
+                int b = vc[ib];
+                Aa[b] += va * mvr[b];
+            }
         }
     }
     for (int m = 0; m < NQ; ++m)
         for (int n = 0; n < m; ++n) A[m * NQ + n] = A[n * NQ + m];
-    if (lu_factor(A, NQ, piv)) return ST_SINGULAR_MASS;
+    if (lu12(A, piv, invd)) return ST_SINGULAR_MASS;
 
     /* loads: gravity (Eq. 22), riser (Eq. 23) */
     double Fb[3][3] = {{0}}, Mb[3][3] = {{0}};
@@ -675,11 +780,11 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         int active = 1;
         if (ts->deploying) {
             double w = P[P_AL_W], zeta = P[P_AL_Z];
+            double e[3 * NQ] = {0};
+            for (int j = 0; j < 3; ++j) e[j * NQ + 5 + j] = 1.0;
+            lu12_solve(A, piv, invd, e, 3); /* columns 5, 6, 7 of M^-1 */
             for (int j = 0; j < 3; ++j) {
-                double e[NQ] = {0};
-                e[5 + j] = 1.0;
-                lu_solve(A, NQ, piv, e); /* column 5 + j of M^-1 */
-                double m_eff = 1.0 / e[5 + j];
+                double m_eff = 1.0 / e[j * NQ + 5 + j];
                 double kj = m_eff * w * w;
                 double cj = 2.0 * zeta * m_eff * w;
                 Q[j] = Q[j] - kj * x[5 + j] - cj * x[NQ + 5 + j];
@@ -732,7 +837,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         double mr = moment[r], fr = force[r];
         for (int n = 0; n < NQ; ++n) b[n] += omr[n] * mr + vr[n] * fr;
     }
-    lu_solve(A, NQ, piv, b);
+    lu12_solve(A, piv, invd, b, 1);
     for (int i = 0; i < NQ; ++i) {
         dx[i] = o[PRPS_OFF_QDOT + i];
         dx[NQ + i] = b[i];
@@ -785,6 +890,24 @@ prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const 
     c->atm = atm;
     c->wind = wind_;
     c->aero = aero;
+    double q[NQ], u[NQ], p[7], o[PRPS_KIN_NOUT];
+    for (int i = 0; i < NQ; ++i) q[i] = u[i] = NAN;
+    for (int i = 0; i < 7; ++i) p[i] = NAN;
+    prps_kinematics(1, q, u, p, 0, 0, 0, o);
+    for (int k = 0; k < 3; ++k) c->ob_n[k] = 0;
+    for (int r = 0; r < 9; ++r) {
+        c->om_n[r] = c->v_n[r] = 0;
+        for (int n = 0; n < NQ; ++n) {
+            if (o[PRPS_OFF_OMEGA_P + r * NQ + n] != 0.0) c->om_c[r][c->om_n[r]++] = n;
+            if (o[PRPS_OFF_V_P + r * NQ + n] != 0.0) c->v_c[r][c->v_n[r]++] = n;
+        }
+    }
+    for (int k = 0; k < 3; ++k)
+        for (int n = 0; n < NQ; ++n) {
+            int any = 0;
+            for (int i = 0; i < 3; ++i) any |= o[PRPS_OFF_OMEGA_P + (3 * k + i) * NQ + n] != 0.0;
+            if (any) c->ob_c[k][c->ob_n[k]++] = n;
+        }
     return c;
 }
 
@@ -797,9 +920,9 @@ long prps_rhs_eval(const prps_ctx *c, long n, double t, const double *x, double 
 {
     tstate ts;
     schedule(c, t, &ts);
+    parachute_geometry(c->P, ts.s, ts.f, &ts.geom);
     if (!c->F[F_VARIABLE]) constant_parachute(c->P, &ts.pm);
-    else if (!c->F[F_RHO_VARIES]) parachute(c->P, ts.s, J(c->P[P_RHO_FROZEN]), ts.f, &ts.pm);
-    ts.pm_fixed = !(c->F[F_VARIABLE] && c->F[F_RHO_VARIES]);
+    else if (!c->F[F_RHO_VARIES]) parachute(c->P, &ts.geom, J(c->P[P_RHO_FROZEN]), &ts.pm);
 
     long nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
     if (nt > n / PRPS_MIN_CHUNK) nt = n / PRPS_MIN_CHUNK;

@@ -1,0 +1,300 @@
+"""Monte Carlo dispersion studies: many runs of a case with drawn inputs, in batches, on local
+processes or a Dask cluster; an incremental, resumable table; statistics with standard errors.
+
+A study folder holds ``study.json`` (what was asked), ``runs.csv`` (one row per finished run,
+appended as batches finish, rewritten in run order at the end), ``stats.json`` and, with the plot
+extra, ``figures/``. The table is bit-for-bit the same for a given seed whatever the worker
+count, batch size or engine: each run's inputs come from its own stream (:mod:`prps.dispersion`)
+and each run is computed alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from prps import dispersion
+from prps.case import Case, CaseError, validate
+from prps.model import Model
+from prps.simulation import simulate
+
+PHASE_EVENTS = ("line_stretch", "reefed_open", "reef_cut", "full_open", "splashdown")
+OUTCOMES = ("landing_east_m", "landing_north_m", "landing_t_s", "peak_riser_tension_N",
+            "peak_riser_tension_t_s", "peak_payload_aero_load_N", "max_alpha_pay_deg",
+            "max_alpha_par_deg") + tuple(f"{e}_t_s" for e in PHASE_EVENTS)
+
+
+def _merge(raw: dict[str, Any], over: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    for sec, kv in over.items():
+        out.setdefault(sec, {}).update(kv)
+    out.pop("dispersions", None)
+    return out
+
+
+def run_one(case: Case, dispersions, seed: int, run: int, backend: str) -> dict[str, Any]:
+    """One run: its drawn inputs, its outcomes, or the error that stopped it."""
+    values, over = dispersion.draw(case, dispersions, seed, run)
+    row: dict[str, Any] = {"run": run, "status": "", "error": ""}
+    row.update({f"in:{k}": v for k, v in values.items()})
+    row.update({k: math.nan for k in OUTCOMES})
+    try:
+        model = Model(validate(_merge(case.raw(), over), case.source), backend=backend)
+        with np.errstate(all="ignore"):  # a diverging run is recorded as failed, not warned about
+            res = simulate(model)
+    except CaseError as e:
+        row["status"], row["error"] = "invalid", str(e).split(": ", 1)[-1]
+        return row
+    except (ArithmeticError, ValueError) as e:
+        row["status"], row["error"] = "failed", f"{type(e).__name__}: {e}"
+        return row
+    row["status"] = "ok" if res.status in ("event", "complete") else res.status
+    row["error"] = "" if row["status"] == "ok" else res.message
+    s, t = res.series, res.t
+    if len(t):
+        for name, key in (("peak_riser_tension_N", "riser_tension"),
+                          ("peak_payload_aero_load_N", "payload_aero_load"),
+                          ("max_alpha_pay_deg", "alpha_pay_deg"), ("max_alpha_par_deg", "alpha_par_deg")):
+            i = int(np.argmax(s[key]))
+            row[name] = float(s[key][i])
+            if name == "peak_riser_tension_N":
+                row["peak_riser_tension_t_s"] = float(t[i])
+    events = dict(res.events)
+    for e in PHASE_EVENTS:
+        row[f"{e}_t_s"] = float(events.get(e, math.nan))
+    if "splashdown" in events:
+        row["landing_east_m"], row["landing_north_m"] = float(s["O1_east"][-1]), float(s["O1_north"][-1])
+        row["landing_t_s"] = float(events["splashdown"])
+    return row
+
+
+def run_batch(job: tuple[str, str, int, tuple[int, ...], str]) -> list[dict[str, Any]]:
+    """Worker entry point: (raw case JSON, source, seed, run numbers, backend) -> rows."""
+    raw_json, source, seed, runs, backend = job
+    case = validate(json.loads(raw_json), source)
+    disp = dispersion.parse(case)
+    return [run_one(case, disp, seed, r, backend) for r in runs]
+
+
+def _fmt(v: Any) -> str:
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+@dataclass
+class Study:
+    """A dispersion study of ``case``: ``runs`` runs from ``seed``, written into ``outdir``."""
+
+    case: Case
+    runs: int
+    seed: int
+    outdir: Path
+    batch_size: int = 8
+    workers: int = 1
+    scheduler: str | None = None
+    backend: str = "numpy"
+
+    def __post_init__(self) -> None:
+        self.dispersions = dispersion.parse(self.case)
+        self.outdir = Path(self.outdir)
+
+    @property
+    def columns(self) -> list[str]:
+        return (["run", "status", "error"] + [f"in:{d.key}" for d in self.dispersions]
+                + list(OUTCOMES))
+
+    def identity(self) -> dict[str, Any]:
+        digest = hashlib.sha256(self.case.raw_json.encode()).hexdigest()
+        return {"case": self.case.source, "case_sha256": digest, "seed": self.seed,
+                "inputs": [d.key for d in self.dispersions]}
+
+    def _done(self) -> dict[int, dict[str, str]]:
+        path = self.outdir / "runs.csv"
+        if not path.exists():
+            return {}
+        rows = {}
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            if reader.fieldnames != self.columns:
+                raise CaseError(f"{path}: its columns do not match this study")
+            for row in reader:
+                if None in row.values() or len(row) != len(self.columns):
+                    continue  # a row cut short by a kill
+                rows[int(row["run"])] = row
+        return rows
+
+    def run(self, resume: bool = False, progress=None) -> list[dict[str, str]]:
+        """Run (or finish) the study; return the table's rows in run order."""
+        self.outdir.mkdir(parents=True, exist_ok=True)
+        meta = self.outdir / "study.json"
+        ident = self.identity()
+        if resume and meta.exists():
+            old = json.loads(meta.read_text())
+            if {k: old.get(k) for k in ident} != ident:
+                raise CaseError(f"{meta}: --resume of a different study (case, seed or inputs differ)")
+        elif not resume:
+            for f in ("runs.csv", "stats.json"):
+                (self.outdir / f).unlink(missing_ok=True)
+        meta.write_text(json.dumps({**ident, "runs": self.runs, "batch_size": self.batch_size,
+                                    "backend": self.backend}, indent=2) + "\n")
+        self._nominal()
+        done = self._done() if resume else {}
+        todo = [r for r in range(self.runs) if r not in done]
+        batches = [tuple(todo[i:i + self.batch_size]) for i in range(0, len(todo), self.batch_size)]
+        path = self.outdir / "runs.csv"
+        new_file = not path.exists()
+        with path.open("a", newline="") as fh:
+            writer = csv.writer(fh)
+            if new_file:
+                writer.writerow(self.columns)
+            for rows in self._execute(batches, progress):
+                for row in rows:
+                    writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
+                    done[row["run"]] = {c: _fmt(row.get(c, "")) for c in self.columns}
+                fh.flush()
+                os.fsync(fh.fileno())
+        ordered = [done[r] for r in sorted(done) if r < self.runs]
+        tmp = path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(self.columns)
+            for row in ordered:
+                writer.writerow([row[c] for c in self.columns])
+        os.replace(tmp, path)
+        (self.outdir / "stats.json").write_text(json.dumps(statistics(ordered), indent=2) + "\n")
+        return ordered
+
+    def _nominal(self) -> None:
+        """The nominal run's ground track (nominal.npz), for the footprint figure."""
+        path = self.outdir / "nominal.npz"
+        if path.exists():
+            return
+        res = simulate(Model(validate(_merge(self.case.raw(), {}), self.case.source), self.backend))
+        tmp = self.outdir / "nominal.tmp.npz"
+        np.savez(tmp, **{k: res.series[k] for k in ("t", "O1_east", "O1_north", "O1_x")})
+        os.replace(tmp, path)
+
+    def _execute(self, batches, progress):
+        jobs = [(self.case.raw_json, self.case.source, self.seed, b, self.backend) for b in batches]
+        n_runs = sum(len(b) for b in batches)
+        finished = 0
+        if self.scheduler:
+            from dask.distributed import Client, as_completed as dask_completed
+
+            with Client(self.scheduler) as client:
+                futures = client.map(run_batch, jobs, pure=False)
+                for fut in dask_completed(futures):
+                    rows = fut.result()
+                    finished += len(rows)
+                    if progress:
+                        progress(finished, n_runs)
+                    yield rows
+            return
+        if self.workers <= 1:
+            for job in jobs:
+                rows = run_batch(job)
+                finished += len(rows)
+                if progress:
+                    progress(finished, n_runs)
+                yield rows
+            return
+        with ProcessPoolExecutor(max_workers=self.workers) as pool:
+            futures = [pool.submit(run_batch, j) for j in jobs]
+            for fut in as_completed(futures):
+                rows = fut.result()
+                finished += len(rows)
+                if progress:
+                    progress(finished, n_runs)
+                yield rows
+
+
+def _stats(x: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
+    """Mean, sigma, 5/50/95th percentiles with standard errors (percentiles by bootstrap)."""
+    n = len(x)
+    out = {"n": n}
+    if n == 0:
+        return out
+    mean, sd = float(np.mean(x)), float(np.std(x, ddof=1)) if n > 1 else 0.0
+    out.update(mean=mean, sigma=sd, se_mean=sd / math.sqrt(n),
+               se_sigma=sd / math.sqrt(2 * (n - 1)) if n > 1 else math.nan)
+    boots = rng.choice(x, size=(200, n), replace=True)
+    for p in (5, 50, 95):
+        out[f"p{p}"] = float(np.percentile(x, p))
+        out[f"se_p{p}"] = float(np.std(np.percentile(boots, p, axis=1), ddof=1))
+    return out
+
+
+def ellipses(east: np.ndarray, north: np.ndarray) -> dict[str, Any]:
+    """1-, 2-, 3-sigma landing ellipses: centre, semi-axes, orientation and the share of runs in
+    each (a bivariate normal puts 39.3 %, 86.5 %, 98.9 % inside)."""
+    pts = np.column_stack([east, north])
+    c = pts.mean(axis=0)
+    cov = np.cov(pts.T)
+    w, v = np.linalg.eigh(cov)
+    w = np.maximum(w, 0.0)
+    d = pts - c
+    m2 = np.einsum("ni,ij,nj->n", d, np.linalg.pinv(cov), d)
+    out = {"centre_east_m": float(c[0]), "centre_north_m": float(c[1]),
+           "covariance_m2": cov.tolist(),
+           "major_axis_azimuth_deg": float(math.degrees(math.atan2(v[0, 1], v[1, 1])) % 180.0)}
+    for k in (1, 2, 3):
+        out[f"{k}sigma"] = {"semi_major_m": float(k * math.sqrt(w[1])),
+                            "semi_minor_m": float(k * math.sqrt(w[0])),
+                            "inside_fraction": float(np.mean(m2 <= k * k)),
+                            "bivariate_normal_fraction": float(1 - math.exp(-k * k / 2))}
+    return out
+
+
+def statistics(rows: list[dict[str, str]]) -> dict[str, Any]:
+    """stats.json: per-outcome statistics, landing ellipses and their convergence with N."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    rng = np.random.default_rng(0)  # the bootstrap's own fixed stream
+    col = lambda name, rs=ok: np.array([float(r[name]) for r in rs], dtype=float)  # noqa: E731
+    out: dict[str, Any] = {"runs": len(rows), "ok": len(ok),
+                           "failed": {s: sum(r["status"] == s for r in rows)
+                                      for s in sorted({r["status"] for r in rows}) if s != "ok"}}
+    out["outcomes"] = {}
+    for name in OUTCOMES:
+        x = col(name)
+        out["outcomes"][name] = _stats(x[np.isfinite(x)], rng)
+    landed = [r for r in ok if math.isfinite(float(r["landing_east_m"]))]
+    if len(landed) >= 3:
+        out["landing_ellipses"] = ellipses(col("landing_east_m", landed), col("landing_north_m", landed))
+    conv = {}
+    n = len(ok)
+    for frac in (8, 4, 2, 1):
+        m = n // frac
+        if m >= 2:
+            sub = ok[:m]
+            conv[str(m)] = {k: {"mean": float(np.nanmean(col(k, sub))), "sigma": float(np.nanstd(col(k, sub), ddof=1))}
+                            for k in ("landing_east_m", "landing_north_m", "peak_riser_tension_N")}
+    out["convergence"] = conv
+    return out
+
+
+class RunsProgress:
+    """Runs done and runs per second, on stderr when it is a terminal."""
+
+    def __init__(self, enabled: bool | None = None) -> None:
+        self.start = time.perf_counter()
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.enabled:
+            dt = time.perf_counter() - self.start
+            sys.stderr.write(f"\r{done}/{total} runs  {done / max(dt, 1e-9):.2f} runs/s")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
