@@ -570,6 +570,21 @@ def reference_markdown() -> str:
                 kind += f", {_CHECK_TEXT[spec.check[0]]} {spec.check[1]:g}"
             out.append(f"| `{key}` | {kind} | {spec.unit} | {dtext} | {spec.doc} |")
         out.append("")
+    out += [
+        "## [dispersions]", "",
+        "Used by `prps montecarlo`. Each key is `\"section.key\"` (or `\"section.key[i]\"` for one",
+        "element of a list) and each value a distribution about the case's nominal value:", "",
+        "| form | draw |", "|---|---|",
+        "| `{ dist = \"normal\", sigma = s }` | nominal + N(0, s) |",
+        "| `{ dist = \"truncnormal\", sigma = s, low = a, high = b }` | nominal + N(0, s) kept in [a, b] (a <= 0 <= b) |",
+        "| `{ dist = \"uniform\", low = a, high = b }` | nominal + U(a, b) |",
+        "| `{ dist = \"factor\", sigma = s }` | nominal x (1 + N(0, s)) |",
+        "| `{ dist = \"factor\", low = a, high = b }` | nominal x U(a, b) |", "",
+        "Two more keys perturb the wind profile: `\"wind.scale\"` (a factor on every speed, nominal 1)",
+        "and `\"wind.direction_deg\"` (a rotation of the wind from North towards East, nominal 0).",
+        "Run i draws from `numpy.random.default_rng(SeedSequence(seed, spawn_key=(i,)))`, key by key",
+        "in sorted order, so a run's inputs depend only on the seed and its number. A case can",
+        "`extends = \"other.toml\"` in `[case]` to add dispersions to a nominal case", ""]
     return "\n".join(out)
 
 
