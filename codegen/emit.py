@@ -133,9 +133,11 @@ class NumPyEmitter:
         name = "kinematics" if batched else "kinematics_scalar"
         body = [f"def {name}(q, u, p):"]
         if batched:
-            body.append('    """Batched over leading axes: q, u (..., 12), p (..., 4) -> arrays (..., r, c); vectors (..., r)."""')
+            body.append('    """Batched over leading axes: q, u (..., 12), p (..., 7) -> arrays '
+                        '(..., r, c); vectors (..., r)."""')
             body.append("    dtype = numpy.result_type(q, u, p, float)")
-            body.append("    shape = numpy.broadcast_shapes(numpy.shape(q)[:-1], numpy.shape(u)[:-1], numpy.shape(p)[:-1])")
+            body.append("    shape = numpy.broadcast_shapes(numpy.shape(q)[:-1], numpy.shape(u)[:-1], "
+                        "numpy.shape(p)[:-1])")
         else:
             body.append('    """One state: q, u, p sequences of floats -> flat list in the packed layout."""')
         for arg, syms in src.arguments:
@@ -181,7 +183,8 @@ class CEmitter:
         lines.append("{")
         lines.append("    for (long i = 0; i < n; ++i) {")
         ind = " " * 8
-        lines.append(f"{ind}const double *q = qa + i * q_stride, *u = ua + i * u_stride, *p = pa + i * p_stride;")
+        lines.append(f"{ind}const double *q = qa + i * q_stride, *u = ua + i * u_stride, "
+                     "*p = pa + i * p_stride;")
         lines.append(f"{ind}double *o = out + i * PRPS_KIN_NOUT;")
         for arg, syms in src.arguments:
             for k, s in enumerate(syms):

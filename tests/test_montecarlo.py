@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 import pytest
+from conftest import CASES, ROOT
 
 import prps
-from conftest import CASES, ROOT
 from prps import dispersion
 from prps.case import CaseError
 from prps.montecarlo import Study, ellipses

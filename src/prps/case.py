@@ -412,7 +412,8 @@ def _cross_checks(s: dict[str, dict[str, Any]], source: str) -> None:
     if math.isnan(ini["riser_length"]):
         ini["riser_length"] = s["riser"]["unstretched_length"]
     elif ini["riser_length"] <= 0:
-        raise CaseError(f"{_where(source, 'initial', 'riser_length')} must be > 0, got {ini['riser_length']:g}")
+        raise CaseError(f"{_where(source, 'initial', 'riser_length')} must be > 0, got "
+                        f"{ini['riser_length']:g}")
     if ini["position"][0] <= 0:
         raise CaseError(f"{_where(source, 'initial', 'position')} altitude x0 must be > 0 (above "
                         f"ground), got {ini['position'][0]:g}")
@@ -460,7 +461,7 @@ def _check_wind(w: dict[str, Any], source: str) -> None:
                         f"same length, got {n}, {len(w['east'])}, {len(w['north'])}")
     if n == 1:
         raise CaseError(f"{_where(source, 'wind', 'altitude')} needs 0 or at least 2 levels, got 1")
-    if any(b <= a for a, b in zip(w["altitude"], w["altitude"][1:])):
+    if any(b <= a for a, b in zip(w["altitude"], w["altitude"][1:], strict=False)):
         raise CaseError(f"{_where(source, 'wind', 'altitude')} must increase, got {list(w['altitude'])}")
 
 
@@ -576,7 +577,8 @@ def reference_markdown() -> str:
         "element of a list) and each value a distribution about the case's nominal value:", "",
         "| form | draw |", "|---|---|",
         "| `{ dist = \"normal\", sigma = s }` | nominal + N(0, s) |",
-        "| `{ dist = \"truncnormal\", sigma = s, low = a, high = b }` | nominal + N(0, s) kept in [a, b] (a <= 0 <= b) |",
+        "| `{ dist = \"truncnormal\", sigma = s, low = a, high = b }` | "
+        "nominal + N(0, s) kept in [a, b] (a <= 0 <= b) |",
         "| `{ dist = \"uniform\", low = a, high = b }` | nominal + U(a, b) |",
         "| `{ dist = \"factor\", sigma = s }` | nominal x (1 + N(0, s)) |",
         "| `{ dist = \"factor\", low = a, high = b }` | nominal x U(a, b) |", "",

@@ -130,8 +130,8 @@ def _rk4(fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found
             hit = None
             for i, e in enumerate(events):
                 if _crossed(g[i], g1[i], e.direction):
-                    te = brentq(lambda s, i=i: events[i].function(
-                        s, _hermite(t, x, k, t1, x1, k1, s)), t, t1, xtol=1e-12)
+                    te = brentq(lambda s, i=i: events[i].function(  # the lambda is used at once
+                        s, _hermite(t, x, k, t1, x1, k1, s)), t, t1, xtol=1e-12)  # noqa: B023
                     if hit is None or te < hit[1]:
                         hit = (i, te)
             if hit is not None:
@@ -176,7 +176,9 @@ def _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, 
     t, x = t0, np.array(x0, dtype=float)
     ev_funcs = []
     for e in events:
-        fn = (lambda s, y, e=e: e.function(s, y))
+        def fn(s, y, e=e):
+            return e.function(s, y)
+
         fn.terminal, fn.direction = e.terminal, e.direction  # solve_ivp's protocol
         ev_funcs.append(fn)
     for stop in stops:
@@ -192,7 +194,7 @@ def _ivp(fc, x0, t_end, dt, method, rtol, atol, events, breakpoints, t0, check, 
             for j, tt in enumerate(te):
                 hits.append((float(tt), i, sol.y_events[i][j]))
         hits.sort(key=lambda h: h[0])
-        for tt, i, ye in hits:
+        for tt, i, _ in hits:
             found.append((events[i].name, tt))
         keep = sol.t
         ts += list(keep)

@@ -189,7 +189,8 @@ class Study:
         n_runs = sum(len(b) for b in batches)
         finished = 0
         if self.scheduler:
-            from dask.distributed import Client, as_completed as dask_completed
+            from dask.distributed import Client
+            from dask.distributed import as_completed as dask_completed
 
             with Client(self.scheduler) as client:
                 futures = client.map(run_batch, jobs, pure=False)
@@ -276,7 +277,8 @@ def statistics(rows: list[dict[str, str]]) -> dict[str, Any]:
         m = n // frac
         if m >= 2:
             sub = ok[:m]
-            conv[str(m)] = {k: {"mean": float(np.nanmean(col(k, sub))), "sigma": float(np.nanstd(col(k, sub), ddof=1))}
+            conv[str(m)] = {k: {"mean": float(np.nanmean(col(k, sub))),
+                                "sigma": float(np.nanstd(col(k, sub), ddof=1))}
                             for k in ("landing_east_m", "landing_north_m", "peak_riser_tension_N")}
     out["convergence"] = conv
     return out

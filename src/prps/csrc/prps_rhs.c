@@ -655,7 +655,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     /* Only structural non-zeros enter: the skipped products are 0 x (finite or not) exactly as
        in the dense sums, except that a skipped 0 x NaN does not spread a NaN (it still reaches
        the result through the entries that are not skipped). */
-    double A[NQ * NQ], IOm[9 * NQ], mV[9 * NQ];
+    double A[NQ * NQ], IOm[9 * NQ] = {0}, mV[9 * NQ] = {0};
     int piv[NQ];
     double invd[NQ];
     for (int k = 0; k < 3; ++k) {
@@ -675,34 +675,19 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             }
         }
     }
-    for (int i = 0; i < NQ * NQ; ++i) A[i] = 0.0;
-    for (int r = 0; r < 9; ++r) { /* upper triangle of sum_r Om[r]^T (I Om)[r] + V[r]^T (m V)[r] */
-        const int k = r / 3;
-        const double *omr = Om + r * NQ, *iomr = IOm + r * NQ;
-        const int *bc = c->ob_c[k], nb = c->ob_n[k];
-        for (int ia = 0; ia < c->om_n[r]; ++ia) {
-            int a = c->om_c[r][ia];
-            double oa = omr[a];
-            double *Aa = A + a * NQ;
-            for (int ib = 0; ib < nb; ++ib) {
-                int b = bc[ib];
-                if (b >= a) Aa[b] += oa * iomr[b];
-            }
+    for (int m = 0; m < NQ; ++m) {
+        double acc[NQ];
+        for (int n = 0; n < NQ; ++n) acc[n] = 0.0;
+        for (int r = 0; r < 9; ++r) {
+            double a = Om[r * NQ + m], b = V[r * NQ + m];
+            const double *iomr = IOm + r * NQ, *mvr = mV + r * NQ;
+            if (a != 0.0)
+                for (int n = 0; n < NQ; ++n) acc[n] += a * iomr[n];
+            if (b != 0.0)
+                for (int n = 0; n < NQ; ++n) acc[n] += b * mvr[n];
         }
-        const double *vr = V + r * NQ, *mvr = mV + r * NQ;
-        const int *vc = c->v_c[r], nv = c->v_n[r];
-        for (int ia = 0; ia < nv; ++ia) {
-            int a = vc[ia];
-            double va = vr[a];
-            double *Aa = A + a * NQ;
-            for (int ib = ia; ib < nv; ++ib) {
-                int b = vc[ib];
-                Aa[b] += va * mvr[b];
-            }
-        }
+        for (int n = 0; n < NQ; ++n) A[m * NQ + n] = acc[n];
     }
-    for (int m = 0; m < NQ; ++m)
-        for (int n = 0; n < m; ++n) A[m * NQ + n] = A[n * NQ + m];
     if (lu12(A, piv, invd)) return ST_SINGULAR_MASS;
 
     /* loads: gravity (Eq. 22), riser (Eq. 23) */
