@@ -135,7 +135,9 @@ def test_numerical_failure_writes_partial_output_marked_incomplete(tmp_path):
 
 
 def _run_in_background(case, out):
-    return subprocess.Popen([sys.executable, "-m", "prps", "run", str(case), "-o", str(out), "--quiet"],
+    """The NumPy reference path (~1 ms an evaluation) leaves seconds to interrupt the run."""
+    return subprocess.Popen([sys.executable, "-m", "prps", "run", str(case), "-o", str(out), "--quiet",
+                             "--backend", "numpy"],
                             env=ENV, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -197,8 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
                          epilog="example:\n  prps run end_to_end -o out/e2e --plot")
     run.add_argument("case", help="case file (.toml) or the name of a bundled case")
     run.add_argument("-o", "--output", help="output folder (default out/<case name>/)")
-    run.add_argument("--backend", choices=("numpy", "c"), default="numpy",
-                     help="kinematics kernels (default numpy)")
+    run.add_argument("--backend", choices=("numpy", "c"), default="c",
+                     help="c (default): the right-hand side compiled, NumPy where no compiler; "
+                     "numpy: the reference path")
     run.add_argument("--plot", action="store_true", help="also write the figures (needs prps[plot])")
     run.add_argument("--quiet", action="store_true", help="no progress bar, no report")
     run.set_defaults(func=cmd_run)
@@ -224,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--scheduler", help="a Dask scheduler address (needs prps[dask])")
     mc.add_argument("--batch-size", type=int, default=8, help="runs per task (default 8)")
     mc.add_argument("--resume", action="store_true", help="finish a study that was stopped")
-    mc.add_argument("--backend", choices=("numpy", "c"), default="numpy")
+    mc.add_argument("--backend", choices=("numpy", "c"), default="c")
     mc.add_argument("--quiet", action="store_true")
     mc.set_defaults(func=cmd_montecarlo)
     cases = sub.add_parser("cases", help="list the bundled cases", formatter_class=ex,

@@ -23,6 +23,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import weakref
 from importlib import resources
 from pathlib import Path
@@ -174,7 +175,10 @@ class FastRhs:
     ----------
     model : the :class:`prps.Model` whose right-hand side to evaluate (read once, here).
     threads : threads that share a large batch (default: the CPUs available, at most 8);
-        batches below 128 states a thread run on the caller's thread only.
+        a batch gets one thread per 512 states at most (smaller ones run on the caller's).
+    singular : "raise" (default, as ``Model.rhs``): a singular state raises
+        :class:`numpy.linalg.LinAlgError`; "nan": its row of the result is NaN and the others
+        are returned (for batches of independent trajectories, ``integrate.rk4_many``).
 
     Raises
     ------
@@ -184,12 +188,18 @@ class FastRhs:
 
     Notes
     -----
-    A state whose Eq. 3 (or Gamma_3 for the joint moments) is singular makes the call raise
-    :class:`numpy.linalg.LinAlgError`, as ``Model.rhs`` does; ``last_status`` then holds the
-    per-state codes (0 ok, 1 mass matrix, 2 Gamma_3). Non-finite inputs give NaN, not errors.
+    One ctypes call per invocation; the C code loops over the batch (threads for large ones).
+    A state whose Eq. 3 (or Gamma_3, for the joint moments) is exactly singular makes the call
+    raise :class:`numpy.linalg.LinAlgError`, as ``Model.rhs`` does (or gives NaN, see
+    ``singular``); ``last_status`` then holds the per-state codes (0 ok, 1 mass matrix,
+    2 Gamma_3). Non-finite states give NaN, not errors. Safe to call from several threads
+    (single states are serialized by a lock).
     """
 
-    def __init__(self, model, threads: int | None = None) -> None:
+    def __init__(self, model, threads: int | None = None, singular: str = "raise") -> None:
+        if singular not in ("raise", "nan"):
+            raise ValueError(f"singular must be 'raise' or 'nan', got {singular!r}")
+        self._raise_singular = singular == "raise"
         lib = _load()
         self._P, self._F, self._atm, self._wind, self._aero = _pack(model)
         self._ctx = lib.prps_rhs_new(self._P.ctypes.data, self._F.ctypes.data,
@@ -200,20 +210,27 @@ class FastRhs:
         self._finalizer = weakref.finalize(self, lib.prps_rhs_free, self._ctx)
         self._eval = lib.prps_rhs_eval
         self.threads = _default_threads() if threads is None else max(1, int(threads))
+        self.last_status = np.zeros(0, dtype=np.intc)
+        # one state: preallocated buffers (their pointers taken once), guarded for threads
+        self._lock = threading.Lock()
         self._x1 = np.empty(N_X)
         self._dx1 = np.empty(N_X)
-        self._st = np.zeros(1, dtype=np.intc)
-        self._px1, self._pdx1 = self._x1.ctypes.data, self._dx1.ctypes.data
-        self._pst = self._st.ctypes.data
-        self.last_status = self._st[:1]
+        self._st1 = np.zeros(1, dtype=np.intc)
+        self._p1 = (self._x1.ctypes.data, self._dx1.ctypes.data, self._st1.ctypes.data)
 
     def __call__(self, t: float, x) -> np.ndarray:
         """dx/dt = [q_dot, u_dot] at time t (one value for the batch), shaped like x."""
         if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (N_X,):
-            self._x1[:] = x
-            if self._eval(self._ctx, 1, t, self._px1, self._pdx1, self._pst, 1):
-                self._raise(1)
-            return self._dx1.copy()
+            with self._lock:
+                self._x1[:] = x
+                px, pdx, pst = self._p1
+                try:
+                    bad = self._eval(self._ctx, 1, t, px, pdx, pst, 1)
+                except ctypes.ArgumentError:  # t not a Python number (a 0-d array, say)
+                    bad = self._eval(self._ctx, 1, float(t), px, pdx, pst, 1)
+                if bad:
+                    self._failed(self._st1.copy())
+                return self._dx1.copy()
         return self._batch(t, x)
 
     def _batch(self, t: float, x) -> np.ndarray:
@@ -226,28 +243,28 @@ class FastRhs:
         out = np.empty(x.shape)
         if n == 0:
             return out
-        if self._st.size < n:
-            self._st = np.zeros(n, dtype=np.intc)
-            self._pst = self._st.ctypes.data
-        if self._eval(self._ctx, n, float(t), x.ctypes.data, out.ctypes.data, self._pst,
-                      self.threads):
-            self._raise(n)
+        status = np.empty(n, dtype=np.intc)
+        if self._eval(self._ctx, n, float(t), x.ctypes.data, out.ctypes.data,
+                      status.ctypes.data, self.threads):
+            self._failed(status)
         return out
 
-    def _raise(self, n: int) -> None:
-        st = self._st[:n].copy()
-        self.last_status = st
-        bad = np.flatnonzero(st)
-        code = int(st[bad[0]])
+    def _failed(self, status: np.ndarray) -> None:
+        self.last_status = status
+        if not self._raise_singular:
+            return
+        bad = np.flatnonzero(status)
+        code = int(status[bad[0]])
         raise np.linalg.LinAlgError(f"Singular matrix: {_STATUS_TEXT.get(code, code)} at "
-                                    f"{bad.size} of {n} state(s), first at index {bad[0]}")
+                                    f"{bad.size} of {status.size} state(s), first at index "
+                                    f"{bad[0]}")
 
 
-def fast_rhs(model, threads: int | None = None) -> FastRhs | None:
+def fast_rhs(model, threads: int | None = None, singular: str = "raise") -> FastRhs | None:
     """A :class:`FastRhs` for ``model``, or None where it cannot be had (no compiler, or a
     model the C code does not support); compiler errors propagate."""
     try:
-        return FastRhs(model, threads)
+        return FastRhs(model, threads, singular)
     except (NoCompilerError, NotImplementedError):
         return None
 

@@ -157,6 +157,12 @@ class Model:
         self._rho_frozen = float(self.atmosphere.density(
             case["initial"]["position"][0] + p.density_height))
         self._constant_parachute = None if self._variable_parachute else self._fixed_parachute()
+        # backend "c": the whole right-hand side in C (prps.fastrhs); None -> the NumPy path
+        self._fast = None
+        if backend == "c":
+            from prps import fastrhs
+
+            self._fast = fastrhs.fast_rhs(self)
 
     # ----- state ---------------------------------------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -353,7 +359,10 @@ class Model:
         return self._evaluate(t, x)[3]
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
-        """dx/dt = [q_dot, u_dot], shape (..., 24)."""
+        """dx/dt = [q_dot, u_dot], shape (..., 24). With backend "c" the whole evaluation runs in
+        C (prps.fastrhs, equal to this NumPy path to rounding); "numpy" is the reference."""
+        if self._fast is not None and not np.iscomplexobj(x):
+            return self._fast(t, x)
         kin, _, _, terms = self._evaluate(t, x)
         return np.concatenate([kin.qdot, terms.solve()], axis=-1)
 

@@ -102,7 +102,7 @@ class Study:
     batch_size: int = 8
     workers: int = 1
     scheduler: str | None = None
-    backend: str = "numpy"
+    backend: str = "c"
 
     def __post_init__(self) -> None:
         self.dispersions = dispersion.parse(self.case)

@@ -90,9 +90,10 @@ typedef struct {
     const double *aero;
     /* Structural non-zeros of the kernel's Omega and V (rows of 12), found once by evaluating it
        at NaN: an entry that stays 0 is the literal 0.0 of the generated code. */
-    int om_n[9], om_c[9][NQ]; /* non-zero columns of each row of Omega */
-    int ob_n[3], ob_c[3][NQ]; /* of each body's three rows together (the pattern of I Omega) */
-    int v_n[9], v_c[9][NQ];   /* of each row of V */
+    int ob_n[3], ob_c[3][NQ];    /* non-zero columns of each body's three rows of Omega */
+    int v_n[9], v_c[9][NQ];      /* of each row of V */
+    int omt_n[NQ], omt_r[NQ][9]; /* non-zero rows of each column of Omega */
+    int vt_n[NQ], vt_r[NQ][9];   /* of V */
 } prps_ctx;
 
 /* ---- jets (jet.py): value, first and second time rate ------------------------------------ */
@@ -472,6 +473,7 @@ static void lu_solve(const double *A, int n, const int *piv, double *b)
    diagonal for the solves. */
 static int lu12(double *A, int *piv, double *invd)
 {
+#pragma GCC unroll 12
     for (int k = 0; k < NQ; ++k) {
         int p = k;
         double best = fabs(A[k * NQ + k]);
@@ -675,18 +677,25 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             }
         }
     }
-    for (int m = 0; m < NQ; ++m) {
+    for (int m = 0; m < NQ; ++m) { /* row m of Omega^T (I Omega), then of V^T (m V), as the two
+                                        sums of kane.mass_matrix (12 accumulators each) */
         double acc[NQ];
         for (int n = 0; n < NQ; ++n) acc[n] = 0.0;
-        for (int r = 0; r < 9; ++r) {
-            double a = Om[r * NQ + m], b = V[r * NQ + m];
-            const double *iomr = IOm + r * NQ, *mvr = mV + r * NQ;
-            if (a != 0.0)
-                for (int n = 0; n < NQ; ++n) acc[n] += a * iomr[n];
-            if (b != 0.0)
-                for (int n = 0; n < NQ; ++n) acc[n] += b * mvr[n];
+        for (int ir = 0; ir < c->omt_n[m]; ++ir) {
+            int r = c->omt_r[m][ir];
+            double a = Om[r * NQ + m];
+            const double *iomr = IOm + r * NQ;
+            for (int n = 0; n < NQ; ++n) acc[n] += a * iomr[n];
         }
-        for (int n = 0; n < NQ; ++n) A[m * NQ + n] = acc[n];
+        double acv[NQ];
+        for (int n = 0; n < NQ; ++n) acv[n] = 0.0;
+        for (int ir = 0; ir < c->vt_n[m]; ++ir) {
+            int r = c->vt_r[m][ir];
+            double b = V[r * NQ + m];
+            const double *mvr = mV + r * NQ;
+            for (int n = 0; n < NQ; ++n) acv[n] += b * mvr[n];
+        }
+        for (int n = 0; n < NQ; ++n) A[m * NQ + n] = acc[n] + acv[n];
     }
     if (lu12(A, piv, invd)) return ST_SINGULAR_MASS;
 
@@ -720,7 +729,8 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     }
     /* aerodynamics (Eq. 25) */
     if (F[F_PAY_AERO]) {
-        double r_b[3] = {P[P_PAY_CP], P[P_PAY_CP] * 0.0, P[P_PAY_CP] * 0.0}, pos[3], v_b[3], fa[3], ma[3], fn[3];
+        double cp = P[P_PAY_CP];
+        double r_b[3] = {cp, cp * 0.0, cp * 0.0}, pos[3], v_b[3], fa[3], ma[3], fn[3];
         air_velocity(c, o, 0, r_b, 0.0, pos, v_b);
         aero_load(c, F + F_POLY, P[P_PAY_S], P[P_PAY_L], v_b, density(c, pos[0]), P[P_PAY_CP],
                   1.0, 1.0, fa, ma);
@@ -816,12 +826,17 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             force[3 * k + i] = Fb[k][i] - mass_rate[k] * vk[i] - mass[k] * ak[i];
         }
     }
-    for (int n = 0; n < NQ; ++n) b[n] = 0.0;
+    double bv[NQ]; /* Omega^T moment + V^T force, the two sums as in kane.KaneTerms.rhs */
+    for (int n = 0; n < NQ; ++n) b[n] = bv[n] = 0.0;
     for (int r = 0; r < 9; ++r) {
         const double *omr = Om + r * NQ, *vr = V + r * NQ;
         double mr = moment[r], fr = force[r];
-        for (int n = 0; n < NQ; ++n) b[n] += omr[n] * mr + vr[n] * fr;
+        for (int n = 0; n < NQ; ++n) {
+            b[n] += omr[n] * mr;
+            bv[n] += vr[n] * fr;
+        }
     }
+    for (int n = 0; n < NQ; ++n) b[n] += bv[n];
     lu12_solve(A, piv, invd, b, 1);
     for (int i = 0; i < NQ; ++i) {
         dx[i] = o[PRPS_OFF_QDOT + i];
@@ -863,7 +878,7 @@ static void *run_chunk_thread(void *arg)
 }
 
 #define PRPS_MAX_THREADS 64
-#define PRPS_MIN_CHUNK 128 /* states per thread below which threads do not pay */
+#define PRPS_MIN_CHUNK 512 /* states per thread below which a thread does not pay for itself */
 
 prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const double *wind_,
                        const double *aero)
@@ -881,10 +896,15 @@ prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const 
     prps_kinematics(1, q, u, p, 0, 0, 0, o);
     for (int k = 0; k < 3; ++k) c->ob_n[k] = 0;
     for (int r = 0; r < 9; ++r) {
-        c->om_n[r] = c->v_n[r] = 0;
-        for (int n = 0; n < NQ; ++n) {
-            if (o[PRPS_OFF_OMEGA_P + r * NQ + n] != 0.0) c->om_c[r][c->om_n[r]++] = n;
+        c->v_n[r] = 0;
+        for (int n = 0; n < NQ; ++n)
             if (o[PRPS_OFF_V_P + r * NQ + n] != 0.0) c->v_c[r][c->v_n[r]++] = n;
+    }
+    for (int n = 0; n < NQ; ++n) {
+        c->omt_n[n] = c->vt_n[n] = 0;
+        for (int r = 0; r < 9; ++r) {
+            if (o[PRPS_OFF_OMEGA_P + r * NQ + n] != 0.0) c->omt_r[n][c->omt_n[n]++] = r;
+            if (o[PRPS_OFF_V_P + r * NQ + n] != 0.0) c->vt_r[n][c->vt_n[n]++] = r;
         }
     }
     for (int k = 0; k < 3; ++k)

@@ -1,0 +1,326 @@
+"""prps.fastrhs: the C right-hand side equals Model.rhs, state by state and in batches.
+
+Tolerance: 1e-10 relative to the largest |dx| of each component group over the sampled states.
+Not 1e-12: the C code sums the matrix products of Eq. 3 and runs its LU in another order than
+NumPy's einsum and LAPACK's getrf/getrs (and evaluates the atmosphere's and wind's scalar paths
+once for a batch), so the two differ by rounding, and Eq. 3 amplifies rounding: the generalized
+forces are small differences of large ones (a 69 t payload's weight against the riser tension
+and the aerodynamic loads, the moments of 1e7 kg m^2 inertias), and the mass matrix has a
+condition number near 1e5. Perturbing the loads of Model.rhs itself by 1e-16 relative moves
+the payload's angular accelerations by ~6e-13 of their group's scale; the measured differences
+are up to ~2e-11 (the validation case, whose 1e-6 kg riser makes the mass matrix the least well
+conditioned), so 1e-10 leaves a margin of ~5 without hiding a modelling difference, which would
+show at 1e-6 or more.
+
+Run ``python tests/test_fastrhs.py`` for timings (single-state call, batch throughput).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import zlib
+
+import numpy as np
+import pytest
+from conftest import CASES
+
+import prps
+from prps import fastrhs, kinematics
+from prps.case import bare_case
+
+pytestmark = pytest.mark.skipif(kinematics._compiler() is None, reason="no C compiler")
+
+VALIDATION = CASES / "validation_ibrahim_engdahl.toml"
+END_TO_END = CASES / "end_to_end.toml"
+PHASES = (0.3, 1.5, 5.0, 9.0, 20.0)  # deploying, inflating, reefed, disreefing, open
+N_STATES = 60
+TOL = 1e-10
+# component groups of dx: angle rates, velocity of O1, riser rate; then their accelerations
+GROUPS = ((0, 8), (8, 11), (11, 12), (12, 15), (15, 17), (17, 20), (20, 23), (23, 24))
+WIND = {"altitude": [0.0, 400.0, 1200.0, 2500.0], "east": [2.0, 6.0, 9.0, 14.0],
+        "north": [-1.0, 1.5, 2.5, 1.0]}
+CALM = {"altitude": [], "east": [], "north": []}
+
+VARIANTS = {
+    "validation": (VALIDATION, {}, (0.0, 7.5)),
+    "validation/wind": (VALIDATION, {"wind": WIND, "environment": {"launch_azimuth_deg": 35.0}},
+                        (0.0,)),
+    "validation/no-wake": (VALIDATION, {"parachute": {"wake": False}}, (0.0,)),
+    "validation/local-air-mass": (VALIDATION, {"parachute": {"frozen_air_mass": False}}, (0.0,)),
+    "validation/constant-atmosphere": (
+        VALIDATION, {"environment": {"atmosphere": "constant", "density": 1.1}}, (0.0,)),
+    "validation/itra-local": (VALIDATION, {"environment": {"atmosphere": "itra"},
+                                           "parachute": {"frozen_air_mass": False}}, (0.0,)),
+    "validation/linear-riser": (VALIDATION, {"riser": {"tension_only": False}}, (0.0,)),
+    "validation/asymmetric": (VALIDATION, {
+        "payload": {"parity": "as_given", "cp_from_cg": 1.5, "riser_attachment": [25.0, 0.6, -0.4],
+                    "inertia": [[2259151.0, 1.2e4, -3.0e4], [1.2e4, 9667065.6, 5.0e3],
+                                [-3.0e4, 5.0e3, 9.0e6]]},
+        "parachute": {"parity": "as_given", "twist_stiffness": 3e4, "twist_damping": 5e4,
+                      "cp_from_confluence": 80.0}, "wind": WIND}, (0.0,)),
+    "validation/no-payload-aero": (VALIDATION, {"payload": {"aerodynamics": False}}, (0.0,)),
+    "validation/no-parachute-aero": (VALIDATION, {"parachute": {"aerodynamics": False}}, (0.0,)),
+    "end_to_end": (END_TO_END, {}, PHASES + (0.0, 1.28, 1.91, 8.28, 9.68)),  # and phase ends
+    "end_to_end/calm": (END_TO_END, {"wind": CALM}, PHASES),
+    "end_to_end/no-wake": (END_TO_END, {"parachute": {"wake": False}}, PHASES),
+    "end_to_end/frozen-air-mass": (END_TO_END, {"parachute": {"frozen_air_mass": True}}, PHASES),
+    "end_to_end/constant-atmosphere": (END_TO_END, {"environment": {"atmosphere": "constant"}},
+                                       PHASES),
+    "end_to_end/linear-riser": (END_TO_END, {"riser": {"tension_only": False}}, (0.3, 20.0)),
+    "end_to_end/no-air-mass": (END_TO_END, {"parachute": {"included_mass": False,
+                                                          "apparent_mass": False}}, (1.5, 9.0)),
+    "end_to_end/apparent-only": (END_TO_END, {"parachute": {"included_mass": False}}, (0.3, 9.0)),
+    "end_to_end/knacke-n2": (END_TO_END, {"deployment": {
+        "inflation_exponent": 2.0, "reefing_ratio_of": "diameter", "reefing_ratio": 0.6,
+        "t_reef_cut_delay": 0.63}}, (0.3, 1.5, 2.0, 2.5, 20.0)),
+    "end_to_end/given-mass": (END_TO_END, {"parachute": {
+        "mass_model": "given", "mass": 2211.0, "inertia": [1.5e5, 9.0e5, 9.0e5],
+        "cg_from_confluence": 60.0, "included_mass": False, "apparent_mass": False}}, PHASES),
+}
+
+
+def random_states(model, n, seed):
+    """States about the hanging configuration: angles +-0.4 rad, altitudes 50..3500 m (inside
+    and beyond the wind levels), riser 0.9..1.02 L0 (slack and taut; every third barely taut),
+    rates O(1), descent 10..80 m/s with drift, riser rates +-3 m/s (barely taut and compressing
+    gives a negative linear tension, clipped by tension_only)."""
+    rng = np.random.default_rng(seed)
+    x = np.tile(model.initial_state(), (n, 1))
+    x[:, :8] += rng.uniform(-0.4, 0.4, (n, 8))
+    x[:, 8] = rng.uniform(50.0, 3500.0, n)
+    x[:, 9:11] = rng.uniform(-100.0, 100.0, (n, 2))
+    x[:, 11] = model.params.L0 * rng.uniform(0.9, 1.02, n)
+    x[::3, 11] = model.params.L0 + rng.uniform(0.0, 0.03, x[::3].shape[0])  # barely taut
+    x[:, 12:20] = rng.uniform(-0.3, 0.3, (n, 8))
+    x[:, 20] = rng.uniform(-80.0, -10.0, n)
+    x[:, 21:23] = rng.uniform(-15.0, 15.0, (n, 2))
+    x[:, 23] = rng.uniform(-3.0, 3.0, n)
+    return x
+
+
+def group_error(a: np.ndarray, ref: np.ndarray) -> float:
+    """Largest |a - ref| of each group over its largest |ref|, the worst group."""
+    worst = 0.0
+    for i, j in GROUPS:
+        scale = np.max(np.abs(ref[..., i:j]))
+        err = np.max(np.abs(a[..., i:j] - ref[..., i:j]))
+        worst = max(worst, err / scale if scale > 0 else err)
+    return worst
+
+
+def _model(path, overrides):
+    return prps.Model(prps.load_case(path, overrides))
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_matches_model_rhs(name):
+    path, overrides, times = VARIANTS[name]
+    model = _model(path, overrides)
+    fast = fastrhs.FastRhs(model)
+    xs = random_states(model, N_STATES, seed=zlib.crc32(name.encode()))
+    T = model.riser_tension(xs)
+    assert np.any(xs[:, 11] <= model.params.L0) and np.any(T > 0)  # slack and taut
+    for t in times:
+        ref = np.array([model.rhs(t, x) for x in xs])
+        one = np.array([fast(t, x) for x in xs])
+        assert np.all(np.isfinite(ref))
+        err = group_error(one, ref)
+        assert err < TOL, (name, t, err)
+        batch = fast(t, xs)
+        np.testing.assert_array_equal(batch, one)  # the same C per state, whatever the batch
+        # and against the NumPy batch path (vectorized atmosphere and LAPACK)
+        assert group_error(batch, model.rhs(t, xs)) < TOL
+
+
+def test_tension_regimes_are_sampled():
+    """The random states cover a slack riser, a taut one, and a taut one whose compression rate
+    makes the linear law negative (clipped to 0 by tension_only)."""
+    model = _model(END_TO_END, {})
+    xs = random_states(model, N_STATES, 1)
+    p = model.params
+    linear = p.K * (xs[:, 11] - p.L0) + p.zeta * xs[:, 23]
+    assert np.any(xs[:, 11] <= p.L0)
+    assert np.any((xs[:, 11] > p.L0) & (linear > 0))
+    assert np.any((xs[:, 11] > p.L0) & (linear < 0))
+
+
+def test_table_atmosphere(tmp_path):
+    """kind = "table": a CSV of ISA densities, local air masses (its density derivatives)."""
+    isa = prps.atmosphere.isa()
+    h = np.array([-200.0, 0.0, 500.0, 1000.0, 1500.0, 2200.0, 3000.0, 4000.0])
+    csv = tmp_path / "atm.csv"
+    csv.write_text("altitude_m,density_kg_m3\n" + "".join(
+        f"{float(a)!r},{isa.density(float(a))!r}\n" for a in h))
+    model = _model(END_TO_END, {"environment": {"atmosphere": "table",
+                                                "atmosphere_table": str(csv)}})
+    fast = fastrhs.FastRhs(model)
+    xs = random_states(model, N_STATES, 7)
+    xs[:3, 8] = (-600.0, 4500.0, 1000.0 - model.params.density_height)  # outside; on a row
+    for t in (0.3, 9.0, 20.0):
+        ref = np.array([model.rhs(t, x) for x in xs])
+        assert group_error(fast(t, xs), ref) < TOL
+
+
+@pytest.mark.parametrize("kind", ["isa", "itra"])
+def test_altitudes_outside_the_tables(kind):
+    """Below and above the atmosphere's grid (its linear continuation of ln rho) and the wind's
+    levels (held end values)."""
+    model = _model(END_TO_END, {"environment": {"atmosphere": kind}})
+    fast = fastrhs.FastRhs(model)
+    xs = random_states(model, 40, 13)
+    xs[:, 8] = np.linspace(-7000.0, 95000.0, 40)
+    for t in (0.3, 20.0):
+        ref = np.array([model.rhs(t, x) for x in xs])
+        assert group_error(fast(t, xs), ref) < TOL
+
+
+def test_bare_system():
+    """The benchmarks' bare system: given mass, constant density, no aerodynamics, linear riser."""
+    case = bare_case(9.81, 1000.0, 100.0, 400.0, 400.0, 2.0, 50.0, 5.0, 20.0, 20.0, 2.0, 0.3,
+                     -0.2, 8.0, 5e4, 10.0, 300.0)
+    model = prps.Model(case)
+    fast = fastrhs.FastRhs(model)
+    xs = random_states(model, N_STATES, 3)
+    ref = np.array([model.rhs(0.0, x) for x in xs])
+    assert group_error(fast(0.0, xs), ref) < TOL
+
+
+def test_shapes_and_inputs():
+    model = _model(END_TO_END, {})
+    fast = fastrhs.FastRhs(model, threads=2)
+    xs = random_states(model, 1100, 5)  # large enough to be shared by threads
+    out = fast(9.0, xs)
+    assert out.shape == (1100, 24)
+    np.testing.assert_array_equal(fastrhs.FastRhs(model, threads=1)(9.0, xs), out)
+    np.testing.assert_array_equal(fast(9.0, xs.reshape(2, 550, 24)), out.reshape(2, 550, 24))
+    np.testing.assert_array_equal(fast(9.0, xs[3].tolist()), out[3])  # a list
+    np.testing.assert_array_equal(fast(9.0, np.asfortranarray(xs[:5])), out[:5])
+    np.testing.assert_array_equal(fast(9.0, xs[::2]), out[::2])  # strided
+    np.testing.assert_array_equal(fast(9, xs[4].astype(np.float32)),
+                                  fast(9.0, xs[4].astype(np.float32).astype(float)))
+    assert fast(9.0, np.empty((0, 24))).shape == (0, 24)
+    a = fast(9.0, xs[0])
+    b = fast(9.0, xs[0])
+    assert a is not b and np.array_equal(a, b)  # a fresh array each call
+    with pytest.raises(ValueError):
+        fast(9.0, np.zeros(23))
+    with pytest.raises(TypeError):
+        fast(9.0, xs[0] + 0j)
+
+
+def _singular_model():
+    """The bare system with every mass and inertia zero: Eq. 3's matrix is exactly 0."""
+    case = bare_case(9.81, 1000.0, 100.0, 400.0, 400.0, 2.0, 50.0, 5.0, 20.0, 20.0, 2.0, 0.3,
+                     -0.2, 8.0, 5e4, 10.0, 300.0)
+    model = prps.Model(case)
+    p = model.params
+    model.params = dataclasses.replace(p, m1=0.0, I1=np.zeros((3, 3)), m2=0.0,
+                                       given=(0.0, 0.0, 0.0, 0.0, p.given[4]))
+    model._constant_parachute = model._fixed_parachute()
+    return model
+
+
+def test_singular_matrix_raises_linalgerror():
+    model = _singular_model()
+    x = model.initial_state()
+    with pytest.raises(np.linalg.LinAlgError):
+        model.rhs(0.0, x)  # the reference raises too
+    fast = fastrhs.FastRhs(model)
+    with pytest.raises(np.linalg.LinAlgError):
+        fast(0.0, x)
+    with pytest.raises(np.linalg.LinAlgError):
+        fast(0.0, np.tile(x, (3, 1)))
+    assert list(fast.last_status) == [1, 1, 1]
+    with pytest.raises(np.linalg.LinAlgError, match="mass matrix"):
+        fast(0.0, x.tolist())
+    quiet = fastrhs.FastRhs(model, singular="nan")
+    out = quiet(0.0, np.tile(x, (2, 1)))
+    assert np.all(np.isnan(out)) and list(quiet.last_status) == [1, 1]
+    assert np.all(np.isnan(quiet(0.0, x)))
+    with pytest.raises(ValueError):
+        fastrhs.FastRhs(model, singular="ignore")
+
+
+def test_non_finite_states_give_nan():
+    """NaN in, NaN out (no exception, no hiding), in the components Model.rhs makes NaN."""
+    model = _model(END_TO_END, {})
+    fast = fastrhs.FastRhs(model)
+    xs = random_states(model, 6, 11)
+    for k, i in enumerate((0, 8, 11, 14, 20, 23)):
+        xs[k, i] = np.nan
+    out = fast(20.0, xs)
+    for k in range(6):
+        with np.errstate(invalid="ignore"):
+            ref = model.rhs(20.0, xs[k])
+        assert np.isnan(out[k, 12:]).any()
+        np.testing.assert_array_equal(np.isnan(out[k]), np.isnan(ref))
+    xs[0, 0] = np.inf
+    assert np.isnan(fast(20.0, xs[0])).any()
+
+
+def test_compile_error_is_verbatim():
+    with pytest.raises(kinematics.CompileError, match="error"):
+        fastrhs.build_library("this is not C;\n")
+
+
+def test_no_compiler(monkeypatch):
+    monkeypatch.setattr(fastrhs, "_lib", None)
+    monkeypatch.setattr(kinematics, "_compiler", lambda: None)
+    model = _model(VALIDATION, {})
+    assert fastrhs.build_library() is None
+    with pytest.raises(fastrhs.NoCompilerError):
+        fastrhs.FastRhs(model)
+    assert fastrhs.fast_rhs(model) is None
+
+
+def test_unsupported_atmosphere():
+    model = _model(VALIDATION, {})
+    model.atmosphere = object()
+    with pytest.raises(NotImplementedError):
+        fastrhs.FastRhs(model)
+    assert fastrhs.fast_rhs(model) is None
+
+
+def test_library_is_cached():
+    a = fastrhs.build_library()
+    assert a is not None and a.exists()
+    assert fastrhs.build_library() == a
+    assert a.parent == kinematics._cache_dir()
+
+
+# ----- timings (python tests/test_fastrhs.py) --------------------------------------------------
+def _median(fn, reps):
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def main() -> None:
+    model = prps.Model(prps.load_case(END_TO_END))
+    fast = fastrhs.FastRhs(model)
+    one_thread = fastrhs.FastRhs(model, threads=1)
+    print(f"threads: {fast.threads}")
+    for t in (0.3, 20.0):
+        xs = random_states(model, 4096, 0)
+        xs[:, 11] = model.params.L0 * 1.01
+        x = xs[0].copy()
+        py = _median(lambda: model.rhs(t, x), 50)  # noqa: B023
+        loops = 2000
+        one = _median(lambda: [fast(t, x) for _ in range(loops)], 15) / loops  # noqa: B023
+        print(f"t = {t}: Model.rhs {py * 1e6:.0f} us/state; FastRhs single state {one * 1e6:.2f} "
+              f"us/call")
+        for n in (1, 16, 256, 4096):
+            batch = xs[:n].copy()
+            reps = max(15, 40000 // n)
+            dt = _median(lambda: fast(t, batch), reps)  # noqa: B023
+            dt1 = _median(lambda: one_thread(t, batch), reps)  # noqa: B023
+            print(f"    batch {n:5d}: {n / dt / 1e6:6.3f} M states/s ({dt * 1e6:9.1f} us/call); "
+                  f"1 thread {n / dt1 / 1e6:6.3f} M states/s")
+
+
+if __name__ == "__main__":
+    main()
