@@ -40,8 +40,9 @@ lint: $(STAMP)
 	$(PY) -m pip install --quiet ruff
 	$(VENV)/bin/ruff check src codegen tests
 
+## the benchmarks (about 10 minutes); OpenBLAS threads would compete with prps's own
 bench: $(STAMP)
-	$(PY) -m benchmarks
+	OPENBLAS_NUM_THREADS=1 $(PY) -m benchmarks
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 import prps  # noqa: E402
-from prps import kinematics, massprops  # noqa: E402
+from prps import integrate, kinematics, massprops  # noqa: E402
 from prps.jet import Jet  # noqa: E402
 from prps.simulation import simulate  # noqa: E402
 
@@ -156,6 +156,58 @@ def end_to_end_run(dt_list, quick: bool) -> dict:
     return out
 
 
+def many_trajectories(n: int, quick: bool) -> dict:
+    """n end-to-end trajectories (release altitude, speed and attitude perturbed, seeded) stepped
+    together as one batch by RK4 with the C right-hand side."""
+    from prps import fastrhs
+
+    case = prps.load_case(CASES / "end_to_end.toml",
+                          overrides={"simulation": {"t_end": 3.0}} if quick else None)
+    m = prps.Model(case, backend="c")
+    f = fastrhs.FastRhs(m, singular="nan") if m._fast is not None else m.rhs
+    rng = np.random.default_rng(5)
+    X0 = np.tile(m.initial_state(), (n, 1))
+    X0[:, 8] += rng.normal(0, 30, n)
+    X0[:, 20] += rng.normal(0, 3, n)
+    X0[:, 0] += np.radians(rng.normal(0, 3, n))
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    sol = integrate.rk4_many(f, X0, case["simulation"]["t_end"], case["simulation"]["dt"],
+                             prps.state.INDEX["x0"], m.breakpoints())
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {"trajectories": n, "wall_s": sol.wall_time, "steps": sol.steps,
+            "landed": int(np.sum(sol.status == "event")), "failed": int(np.sum(sol.status == "failed")),
+            "trajectory_evaluations_per_s": n * 4 * sol.steps / sol.wall_time,
+            "peak_rss_growth_MB": (rss1 - rss0) / 1024.0}
+
+
+def dispersion_runs(n: int) -> dict:
+    """Runs per second of a dispersion study of end_to_end_dispersed, local processes and Dask."""
+    import tempfile
+
+    from prps.montecarlo import Study
+
+    case = prps.load_case(CASES / "end_to_end_dispersed.toml")
+    out = {"runs": n}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        Study(case, n, 1, Path(tmp) / "local", batch_size=8, workers=2).run()
+        out["local_2_workers_runs_per_s"] = n / (time.perf_counter() - t0)
+        try:
+            from dask.distributed import LocalCluster
+        except ImportError:
+            out["dask"] = "unavailable (pip install 'prps[dask]')"
+            return out
+        with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                          dashboard_address=None) as cluster:
+            t0 = time.perf_counter()
+            Study(case, n, 1, Path(tmp) / "dask", batch_size=8,
+                  scheduler=cluster.scheduler_address).run()
+            out["dask_local_cluster_2_workers_runs_per_s"] = n / (time.perf_counter() - t0)
+        tables = [(Path(tmp) / e / "runs.csv").read_bytes() for e in ("local", "dask")]
+        out["dask_table_identical_to_local"] = tables[0] == tables[1]
+    return out
+
+
 def flops() -> dict:
     """Floating-point operations per evaluation, counted from the generated C kernel."""
     src = (ROOT / "src" / "prps_generated" / "kinematics.c").read_text()
@@ -200,6 +252,8 @@ def main(argv=None) -> int:
            "single_state_evals_per_s": single_state(sec),
            "batched_state_evals_per_s": batched(sec, (1, 16) if a.quick else (1, 16, 256, 4096)),
            "end_to_end": end_to_end_run((0.01, 0.005, 0.0025), a.quick),
+           "many_trajectories_one_batch": many_trajectories(50 if a.quick else 1000, a.quick),
+           "dispersion_study": dispersion_runs(4 if a.quick else 1000),
            "flops_per_evaluation": flops(),
            "breakdown_single_state": breakdown()}
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")

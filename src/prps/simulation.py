@@ -56,7 +56,8 @@ def state_problem(t: float, x: np.ndarray) -> str | None:
     if big:
         return f"diverged ({big[0]} = {x[INDEX[big[0]]]:.3g} rad) at t = {t:.6g} s"
     lim = math.radians(90.0 - SINGULAR_MARGIN_DEG)
-    for name, what in (("psi_pay", "payload Y-Z-X sequence"), ("phi_par", "Gamma_3")):
+    for name, what in (("psi_pay", "payload Y-Z-X sequence"), ("phi_par", "Gamma_3"),
+                       ("psi_riser", "riser's Y-Z joint (the riser along Y_B1)")):
         if abs(x[INDEX[name]]) > lim:
             return (f"{name} = {math.degrees(x[INDEX[name]]):.2f} deg at t = {t:.6g} s is within "
                     f"{SINGULAR_MARGIN_DEG} deg of the {what} singularity")
