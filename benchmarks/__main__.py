@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import re
 import resource
@@ -248,7 +249,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     sec = 0.05 if a.quick else 1.0
     res = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                       "cpus": __import__("os").cpu_count(), "c_compiler": kinematics._compiler()},
+                       "cpus": os.cpu_count(), "c_compiler": kinematics._compiler()},
            "single_state_evals_per_s": single_state(sec),
            "batched_state_evals_per_s": batched(sec, (1, 16) if a.quick else (1, 16, 256, 4096)),
            "end_to_end": end_to_end_run((0.01, 0.005, 0.0025), a.quick),

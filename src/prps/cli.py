@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -159,12 +160,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     study = Study(case, args.runs, args.seed, outdir, args.batch_size, args.workers,
                   args.scheduler, args.backend)
     progress = RunsProgress(enabled=False if args.quiet else None)
-    t0 = __import__("time").perf_counter()
+    t0 = time.perf_counter()
     try:
         rows = study.run(resume=args.resume, progress=progress)
     finally:
         progress.close()
-    wall = __import__("time").perf_counter() - t0
+    wall = time.perf_counter() - t0
     stats = json.loads((outdir / "stats.json").read_text())
     figs = ""
     try:

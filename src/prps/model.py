@@ -21,7 +21,7 @@ from prps.inflation import Schedule
 from prps.jet import Jet
 from prps.kane import KaneTerms, mass_matrix
 from prps.state import ALTITUDE, DX0, LENGTH, LENGTH_RATE, N_DOF
-from prps.wake import pressure_ratio
+from prps.wake import Z_MIN, pressure_ratio
 from prps.wind import Wind
 from prps_generated.layout import POINTS
 
@@ -295,7 +295,7 @@ class Model:
                 flow = -v_n / np.maximum(np.linalg.norm(v_n, axis=-1, keepdims=True), 1e-12)
                 z = np.einsum("...i,...i->...", canopy - kin.points[..., 0, :], flow)
                 D = p.forebody_diameter
-                wake = pressure_ratio(p.canopy_radius * s.v / D, z / D, *p.wake)
+                wake = pressure_ratio(p.canopy_radius * s.v / D, z / D, *p.wake, z_min=Z_MIN)
             par = aero_load(p.parachute_aero, v_b, self.atmosphere.density(pos[..., 0]), cp_x,
                             scale=s.v, q_factor=wake)
             F[..., 2, :] += np.einsum("...ij,...j->...i", kin.C_NB[..., 2, :, :], par.force)

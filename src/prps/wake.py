@@ -24,12 +24,19 @@ def wake_constants(z_over_d: np.ndarray, a: float, k: float, m: float, n: float
     return a / z**m, -1.0 / (0.435 * k * k * z ** (2.0 * n))
 
 
+#: The Gaussian far-wake law is not used closer than one fore-body diameter: there D1 = a/(Z/D)^m
+#: would exceed a and the "deficit" turn into a reversed jet of any strength. Closer than
+#: Z_MIN diameters the wake is taken as it is at Z_MIN (the model passes it; docs/models.md).
+Z_MIN = 1.0
+
+
 def pressure_ratio(r_over_d: np.ndarray, z_over_d: np.ndarray, a: float, k: float, m: float,
-                   n: float) -> np.ndarray:
-    """Eq. 26: disk-averaged Q_par / Q_inf; 1 where the canopy is not downstream (Z <= 0)."""
+                   n: float, z_min: float = 0.0) -> np.ndarray:
+    """Eq. 26: disk-averaged Q_par / Q_inf; 1 where the canopy is not downstream (Z <= 0).
+    ``z_min``: the wake between 0 and z_min diameters is taken as at z_min."""
     z = np.asarray(z_over_d, dtype=float)
     behind = z > 0
-    zs = np.where(behind, z, 1.0)
+    zs = np.where(behind, np.maximum(z, z_min), 1.0)
     d1, d2 = wake_constants(zs, a, k, m, n)
     r2 = np.asarray(r_over_d, dtype=float) ** 2
     y = d2 * r2

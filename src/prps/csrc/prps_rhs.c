@@ -249,7 +249,7 @@ static void schedule(const prps_ctx *c, double t, tstate *ts)
     double tau = clip01(t / T);
     ts->f.v = tau * tau * (3.0 - 2.0 * tau);
     ts->f.d = 6.0 * tau * (1.0 - tau) / T;
-    ts->f.dd = ((t > 0.0 && tau < 1.0) ? (6.0 - 12.0 * tau) / (T * T) : 0.0) + 0.0;
+    ts->f.dd = ((t >= 0.0 && tau < 1.0) ? (6.0 - 12.0 * tau) / (T * T) : 0.0) + 0.0;
     ts->deploying = t < T;
     double cut = T + P[P_TRC];
     double bp[4] = {T, T + P[P_TI], cut, cut + P[P_TD]};
@@ -587,6 +587,7 @@ static void air_velocity(const prps_ctx *c, const double *o, int k, const double
 static double pressure_ratio(double r_over_d, double z, double a, double k, double m, double n)
 {
     if (!(z > 0.0)) return 1.0;
+    if (z < 1.0) z = 1.0; /* wake.Z_MIN: the far-wake law is not used closer than one diameter */
     double d1 = a / pow(z, m);
     double d2 = -1.0 / (0.435 * k * k * pow(z, 2.0 * n));
     double r2 = r_over_d * r_over_d;

@@ -388,7 +388,8 @@ class NewtonEuler:
                 if speed > 0.0:
                     canopy = J2 + self.L1 * x3
                     Z = -float((canopy - r1) @ v_air) / speed
-                    qf = float(pressure_ratio(self.r_over_d, Z / self.D_B, *self.wake_abkn))
+                    qf = float(pressure_ratio(self.r_over_d, Z / self.D_B, *self.wake_abkn,
+                                              z_min=1.0))  # as the Kane model (docs/models.md)
             ld = aero_load(self.aero3, C3.T @ v_air, self.atmosphere.density(float(cp[0])), self.cp3,
                            scale=1.0, q_factor=qf)
             F3 = F3 + C3 @ ld.force
