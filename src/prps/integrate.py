@@ -125,6 +125,12 @@ def _rk4(fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found
                 h = stop - t
             x1 = rk4_step(fc, t, x, h, k)
             t1 = stop if h == stop - t else t + h
+            reason = check(t1, x1) if check else None
+            if reason:  # before any event: a diverged step must not end in one
+                ts.append(t1)
+                xs.append(x1)
+                return Solution(np.array(ts), np.array(xs), found, "failed", reason, fc.n,
+                                time.perf_counter() - start)
             k1 = fc(t1, x1)
             g1 = [e.function(t1, x1) for e in events]
             hit = None
@@ -147,10 +153,6 @@ def _rk4(fc, x0, t_end, dt, events, breakpoints, t0, check, start, ts, xs, found
             t, x, k, g = t1, x1, k1, g1
             ts.append(t)
             xs.append(x)
-            reason = check(t, x) if check else None
-            if reason:
-                return Solution(np.array(ts), np.array(xs), found, "failed", reason, fc.n,
-                                time.perf_counter() - start)
     return Solution(np.array(ts), np.array(xs), found, status, message, fc.n,
                     time.perf_counter() - start)
 

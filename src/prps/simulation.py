@@ -14,6 +14,7 @@ from prps.state import ALTITUDE, INDEX, X_NAMES
 
 SINGULAR_MARGIN_DEG = 0.5  # stop this close to an Euler-angle singularity
 MIN_RISER_LENGTH = 0.1  # m: J1 and J2 (nearly) meet, the riser direction is undefined
+MAX_SPEED = 3000.0  # m/s: no parachute system moves at Mach 9; faster means the step diverged
 
 #: splashdown: the payload's mass centre reaches the ground, x0 = 0 (the runs' end).
 SPLASHDOWN = Event("splashdown", lambda t, x: x[ALTITUDE], terminal=True, direction=-1.0)
@@ -55,6 +56,9 @@ def state_problem(t: float, x: np.ndarray) -> str | None:
     big = [n for n in X_NAMES[:8] if abs(x[INDEX[n]]) > 1e3]
     if big:
         return f"diverged ({big[0]} = {x[INDEX[big[0]]]:.3g} rad) at t = {t:.6g} s"
+    speed = float(np.linalg.norm(x[[INDEX["dx0"], INDEX["dy0"], INDEX["dz0"]]]))
+    if speed > MAX_SPEED:
+        return f"diverged (payload speed {speed:.3g} m/s) at t = {t:.6g} s"
     lim = math.radians(90.0 - SINGULAR_MARGIN_DEG)
     for name, what in (("psi_pay", "payload Y-Z-X sequence"), ("phi_par", "Gamma_3"),
                        ("psi_riser", "riser's Y-Z joint (the riser along Y_B1)")):
