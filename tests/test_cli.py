@@ -188,7 +188,7 @@ _VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(
                     st.lists(st.floats(-1e4, 1e4), max_size=4), st.none())
 
 
-@hypothesis.settings(max_examples=150, deadline=None,
+@hypothesis.settings(max_examples=150, deadline=None, derandomize=True,  # reproducible in CI
                      suppress_health_check=[hypothesis.HealthCheck.function_scoped_fixture])
 @hypothesis.given(edits=st.lists(st.tuples(st.sampled_from(_PATHS), _VALUES), min_size=1, max_size=3),
                   drop=st.sets(st.sampled_from(_PATHS), max_size=2))
@@ -206,6 +206,11 @@ def test_fuzzed_cases_end_in_a_model_or_one_case_error(tmp_path, edits, drop):
     except prps.CaseError as e:
         assert "\n" not in str(e) and str(e).startswith("fuzz.toml")
         return
-    model = prps.Model(case)
-    dx = model.rhs(0.0, model.initial_state())
-    assert dx.shape == (24,)
+    from prps.cli import derived  # what `prps check` runs: the model and one evaluation
+
+    try:
+        d = derived(prps.Model(case))
+    except prps.CaseError as e:
+        assert "\n" not in str(e) and str(e).startswith("fuzz.toml")
+        return
+    assert np.isfinite(d["parachute_inertial_mass_kg"])

@@ -18,7 +18,10 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 REQUIRED = object()
+MIN_INERTIA_RATIO = 1e-9  # principal moments closer to 0 make Eq. 3 numerically singular
 
 
 class CaseError(ValueError):
@@ -308,6 +311,10 @@ def _convert(spec: Key, value: Any, where: str) -> Any:
             raise CaseError(f"{where} must be symmetric, got {value!r}")
         if not _positive_definite(rows):
             raise CaseError(f"{where} must be positive definite, got {value!r}")
+        eig = np.linalg.eigvalsh(np.array(rows))
+        if eig[0] < MIN_INERTIA_RATIO * eig[-1]:  # Eq. 3's mass matrix would be singular
+            raise CaseError(f"{where}: its smallest principal moment must be > {MIN_INERTIA_RATIO:g} "
+                            f"of the largest, got {value!r}")
         return tuple(rows)
     raise AssertionError(kind)
 

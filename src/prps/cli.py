@@ -112,7 +112,12 @@ def derived(model: Model) -> dict[str, float]:
                              p.canopy_radius, p.canopy_height, model.schedule.size(0.0), Jet(rho),
                              p.alpha_0, p.included, p.apparent, model.schedule.deployed(0.0))
     ms = model.mass_state(0.0, x0)
-    dx = model.rhs(0.0, x0)
+    try:
+        with np.errstate(all="ignore"):
+            dx = model.rhs(0.0, x0)
+    except np.linalg.LinAlgError:
+        raise CaseError(f"{model.case.source}: the initial state gives a singular mass matrix "
+                        f"(Eq. 3): check the masses, inertias and sizes") from None
     if not np.all(np.isfinite(dx)):
         raise CaseError(f"{model.case.source}: the initial state gives a non-finite right-hand side")
     return {"alpha_0": p.alpha_0, "density_at_canopy_kg_m3": rho,
