@@ -17,12 +17,8 @@ The model is read once, at construction: a FastRhs does not follow later changes
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 import os
-import subprocess
-import sys
-import tempfile
 import threading
 import weakref
 from importlib import resources
@@ -108,26 +104,7 @@ def build_library(src: str | None = None) -> Path | None:
     Returns None when there is no C compiler; raises :class:`CompileError` (the compiler's
     output, verbatim) when compilation fails.
     """
-    if src is None:
-        src = source()
-    cc = kinematics._compiler()
-    if cc is None:
-        return None
-    key = hashlib.sha256((src + cc + " ".join(_FLAGS) + sys.platform).encode()).hexdigest()[:20]
-    lib = kinematics._cache_dir() / f"prps_rhs_{key}.so"
-    if lib.exists():
-        return lib
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        path = Path(tmp) / "prps_rhs_full.c"
-        path.write_text(src)
-        out = Path(tmp) / lib.name
-        proc = subprocess.run([cc, *_FLAGS, "-o", str(out), str(path), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise CompileError(proc.stderr + proc.stdout)
-        os.replace(out, lib)  # atomic: a concurrent build leaves one complete library
-    return lib
+    return kinematics.compile_cached(source() if src is None else src, "prps_rhs", _FLAGS)
 
 
 _lib: ctypes.CDLL | None = None

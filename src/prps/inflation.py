@@ -85,7 +85,8 @@ class Schedule:
         t = np.asarray(t, dtype=float)
         tau = np.clip(t / T, 0.0, 1.0)
         return Jet(tau * tau * (3.0 - 2.0 * tau), 6.0 * tau * (1.0 - tau) / T,
-                   np.where((t >= 0.0) & (tau < 1.0), (6.0 - 12.0 * tau) / (T * T), 0.0) + 0.0)  # right limit at 0
+                   # the second rate's right limit at t = 0, so integrators start on it
+                   np.where((t >= 0.0) & (tau < 1.0), (6.0 - 12.0 * tau) / (T * T), 0.0) + 0.0)
 
     def deploying(self, t: np.ndarray | float) -> np.ndarray | bool:
         """True before line stretch (while the lines pay out)."""

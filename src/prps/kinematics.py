@@ -92,24 +92,20 @@ class CompileError(RuntimeError):
     """The C compiler failed; the message is its output, verbatim."""
 
 
-def build_library(source: str | None = None) -> Path | None:
-    """Compile the generated C kernel into the cache (once) and return the shared library path.
-
-    Returns None when there is no C compiler. Raises :class:`CompileError` if compilation fails.
-    """
-    if source is None:
-        source = resources.files("prps_generated").joinpath("kinematics.c").read_text()
+def compile_cached(source: str, stem: str, flags: list[str]) -> Path | None:
+    """Compile C ``source`` into a shared library in the cache, once per (source, compiler,
+    flags), and return its path; None with no C compiler; :class:`CompileError` (the compiler's
+    output, verbatim) when compilation fails."""
     cc = _compiler()
     if cc is None:
         return None
-    flags = ["-O2", "-fPIC", "-shared", "-std=c99"]
     key = hashlib.sha256((source + cc + " ".join(flags) + sys.platform).encode()).hexdigest()[:20]
-    lib = _cache_dir() / f"prps_kinematics_{key}.so"
+    lib = _cache_dir() / f"{stem}_{key}.so"
     if lib.exists():
         return lib
     lib.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        src = Path(tmp) / "kinematics.c"
+        src = Path(tmp) / f"{stem}.c"
         src.write_text(source)
         out = Path(tmp) / lib.name
         proc = subprocess.run([cc, *flags, "-o", str(out), str(src), "-lm"],
@@ -118,6 +114,16 @@ def build_library(source: str | None = None) -> Path | None:
             raise CompileError(proc.stderr + proc.stdout)
         os.replace(out, lib)  # atomic: a concurrent build leaves one complete library
     return lib
+
+
+def build_library(source: str | None = None) -> Path | None:
+    """Compile the generated C kernel into the cache (once) and return the shared library path.
+
+    Returns None when there is no C compiler. Raises :class:`CompileError` if compilation fails.
+    """
+    if source is None:
+        source = resources.files("prps_generated").joinpath("kinematics.c").read_text()
+    return compile_cached(source, "prps_kinematics", ["-O2", "-fPIC", "-shared", "-std=c99"])
 
 
 class _CKernel:

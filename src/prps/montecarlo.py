@@ -188,35 +188,27 @@ class Study:
         jobs = [(self.case.raw_json, self.case.source, self.seed, b, self.backend) for b in batches]
         n_runs = sum(len(b) for b in batches)
         finished = 0
+        for rows in self._batches(jobs):
+            finished += len(rows)
+            if progress:
+                progress(finished, n_runs)
+            yield rows
+
+    def _batches(self, jobs):
+        """Each batch's rows as it finishes, on the chosen engine."""
         if self.scheduler:
             from dask.distributed import Client
             from dask.distributed import as_completed as dask_completed
 
             with Client(self.scheduler) as client:
-                futures = client.map(run_batch, jobs, pure=False)
-                for fut in dask_completed(futures):
-                    rows = fut.result()
-                    finished += len(rows)
-                    if progress:
-                        progress(finished, n_runs)
-                    yield rows
-            return
-        if self.workers <= 1:
-            for job in jobs:
-                rows = run_batch(job)
-                finished += len(rows)
-                if progress:
-                    progress(finished, n_runs)
-                yield rows
-            return
-        with ProcessPoolExecutor(max_workers=self.workers) as pool:
-            futures = [pool.submit(run_batch, j) for j in jobs]
-            for fut in as_completed(futures):
-                rows = fut.result()
-                finished += len(rows)
-                if progress:
-                    progress(finished, n_runs)
-                yield rows
+                for fut in dask_completed(client.map(run_batch, jobs, pure=False)):
+                    yield fut.result()
+        elif self.workers <= 1:
+            yield from map(run_batch, jobs)
+        else:
+            with ProcessPoolExecutor(max_workers=self.workers) as pool:
+                for fut in as_completed([pool.submit(run_batch, j) for j in jobs]):
+                    yield fut.result()
 
 
 def _stats(x: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
