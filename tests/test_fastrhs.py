@@ -209,6 +209,67 @@ def test_shapes_and_inputs():
         fast(9.0, xs[0] + 0j)
 
 
+@pytest.fixture(params=["extension", "ctypes"])
+def bridge(request, monkeypatch):
+    """Both ways into the C code: the extension type, and ctypes (no Python headers)."""
+    if request.param == "ctypes":
+        monkeypatch.setattr(fastrhs, "_NO_EXT", True)
+    elif fastrhs._python_includes() is None:
+        pytest.skip("no Python headers: the extension cannot be built")
+    return request.param
+
+
+def test_both_bridges_agree(bridge):
+    """The extension and the ctypes library run the same C: identical results, shapes, errors."""
+    model = _model(END_TO_END, {})
+    fast = fastrhs.FastRhs(model, threads=2)
+    assert (type(fast.call).__name__ == "Rhs") == (bridge == "extension")
+    xs = random_states(model, 700, 17)
+    ref = np.array([model._rhs_numpy(9.0, x) for x in xs[:20]])
+    assert group_error(fast(9.0, xs[:20]), ref) < TOL
+    out = fast(9.0, xs)
+    np.testing.assert_array_equal(out[:20], np.array([fast(9.0, x) for x in xs[:20]]))
+    np.testing.assert_array_equal(fast(np.float64(9.0), xs[::2]), out[::2])
+    np.testing.assert_array_equal(fast(np.array(9.0), xs[3].tolist()), out[3])
+    fast.threads = 1
+    assert fast.threads == 1
+    np.testing.assert_array_equal(fast(9.0, xs), out)
+    with pytest.raises(ValueError):
+        fast(9.0, np.zeros((2, 23)))
+    with pytest.raises(TypeError):
+        fast("nine", xs[0])
+    with pytest.raises(TypeError):
+        fast(9.0, xs[0] + 0j)
+
+
+def test_model_rhs_is_the_compiled_call():
+    """Backend c: Model.rhs is the compiled callable (no Python frame per call); other inputs
+    (complex ones, which the NumPy path takes as it does for backend numpy) go through it."""
+    model = prps.Model(prps.load_case(END_TO_END), backend="c")
+    assert model.rhs is model._fast.call
+    x = random_states(model, 1, 23)[0]
+    assert group_error(model.rhs(9.0, x), model._rhs_numpy(9.0, x)) < TOL
+    numpy_model = prps.Model(prps.load_case(END_TO_END))
+    with pytest.warns(np.exceptions.ComplexWarning):
+        np.testing.assert_array_equal(model.rhs(9.0, x + 0j), numpy_model.rhs(9.0, x + 0j))
+
+
+def test_models_are_garbage_collected():
+    """The compiled callable holds bound methods of its FastRhs (a cycle through a C object):
+    it takes part in garbage collection, so models do not leak (a study builds thousands)."""
+    import gc
+    import weakref
+
+    refs = []
+    for _ in range(3):
+        m = prps.Model(prps.load_case(END_TO_END), backend="c")
+        m.rhs(9.0, m.initial_state())
+        refs.append(weakref.ref(m))
+        del m
+    gc.collect()
+    assert all(r() is None for r in refs)
+
+
 def _singular_model():
     """The bare system with every mass and inertia zero: Eq. 3's matrix is exactly 0."""
     case = bare_case(9.81, 1000.0, 100.0, 400.0, 400.0, 2.0, 50.0, 5.0, 20.0, 20.0, 2.0, 0.3,
@@ -266,6 +327,7 @@ def test_compile_error_is_verbatim():
 
 def test_no_compiler(monkeypatch):
     monkeypatch.setattr(fastrhs, "_lib", None)
+    monkeypatch.setattr(fastrhs, "_ext", None)
     monkeypatch.setattr(kinematics, "_compiler", lambda: None)
     model = _model(VALIDATION, {})
     assert fastrhs.build_library() is None

@@ -17,9 +17,12 @@ The model is read once, at construction: a FastRhs does not follow later changes
 from __future__ import annotations
 
 import ctypes
+import importlib.machinery
+import importlib.util
 import math
 import os
-import threading
+import sys
+import sysconfig
 import weakref
 from importlib import resources
 from pathlib import Path
@@ -108,6 +111,53 @@ def build_library(src: str | None = None) -> Path | None:
 
 
 _lib: ctypes.CDLL | None = None
+_ext = None  # the compiled extension module, once loaded
+_NO_EXT = False  # True: use the ctypes library even where the extension can be built (tests)
+
+
+def _python_includes() -> list[str] | None:
+    """-I flags for Python.h and NumPy's headers, or None where either is missing."""
+    py = sysconfig.get_paths().get("include") or ""
+    if not (Path(py) / "Python.h").exists():
+        return None
+    return ["-I" + py, "-I" + np.get_include()]
+
+
+def extension_source(src: str | None = None) -> str:
+    """The extension's translation unit: Python.h and NumPy first, :func:`source`, the module."""
+    head = ["/* prps.fastrhs extension for Python %s, NumPy %s */" % (
+                sys.version.split()[0], np.__version__),
+            "#define PY_SSIZE_T_CLEAN", "#include <Python.h>",
+            "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION", "#include <numpy/arrayobject.h>",
+            "#define PRPS_PYTHON 1"]
+    mod = resources.files("prps").joinpath("csrc", "prps_rhs_module.c").read_text()
+    return ("\n".join(head) + "\n" + (source() if src is None else src)
+            + "\n#line 1 \"prps_rhs_module.c\"\n" + mod)
+
+
+def _load_ext():
+    """The extension module ``_prps_rhs``, or None where Python's or NumPy's headers are missing
+    (the ctypes library is used then). Raises NoCompilerError / CompileError as _load does."""
+    global _ext
+    if _NO_EXT:
+        return None
+    if _ext is not None:
+        return _ext
+    inc = _python_includes()
+    if inc is None:
+        return None
+    path = kinematics.compile_cached(extension_source(), "prps_rhs_ext", _FLAGS + inc)
+    if path is None:
+        raise NoCompilerError("prps.fastrhs: no C compiler found (set CC); use Model.rhs")
+    loader = importlib.machinery.ExtensionFileLoader("_prps_rhs", str(path))
+    spec = importlib.util.spec_from_file_location("_prps_rhs", str(path), loader=loader)
+    mod = importlib.util.module_from_spec(spec)
+    loader.exec_module(mod)
+    n_p = sum(size for _, size in P_LAYOUT)
+    if mod.abi() != (1, n_p, len(F_LAYOUT) - 1 + _N_POLY):
+        raise RuntimeError(f"{path}: parameter layout differs from prps.fastrhs (stale library?)")
+    _ext = mod
+    return mod
 
 
 def _load() -> ctypes.CDLL:
@@ -145,6 +195,40 @@ def _f64(a) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(a, dtype=float).ravel())
 
 
+class _CtypesRhs:
+    """The extension's ``Rhs`` through ctypes, where Python's headers are missing (same calling
+    convention: ``(t, x)``; other inputs go to ``fallback(t, x)``, failures to ``failed``)."""
+
+    def __init__(self, P, F, atm, wind, aero, threads, fallback, failed) -> None:
+        lib = _load()
+        self._arrays = (P, F, atm, wind, aero)
+        ctx = lib.prps_rhs_new(P.ctypes.data, F.ctypes.data, atm.ctypes.data, wind.ctypes.data,
+                               aero.ctypes.data)
+        if not ctx:
+            raise MemoryError("prps_rhs_new")
+        self._ctx = ctx
+        self._finalizer = weakref.finalize(self, lib.prps_rhs_free, ctx)
+        self._eval = lib.prps_rhs_eval
+        self.threads, self._fallback, self._failed = threads, fallback, failed
+
+    def __call__(self, t, x):
+        if not (type(x) is np.ndarray and x.dtype is _F8 and x.ndim >= 1
+                and x.shape[-1] == N_X and x.flags.c_contiguous):
+            return self._fallback(t, x)
+        if isinstance(t, (str, bytes)):  # float() would parse it; the extension refuses it
+            raise TypeError(f"t must be a real number, not {type(t).__name__}")
+        t = float(t)
+        n = x.size // N_X
+        out = np.empty(x.shape)
+        if n == 0:
+            return out
+        status = np.empty(n, dtype=np.intc)
+        if self._eval(self._ctx, n, t, x.ctypes.data, out.ctypes.data,
+                      status.ctypes.data, self.threads if n >= 64 else 1):
+            self._failed(status)
+        return out
+
+
 class FastRhs:
     """``Model.rhs`` in C: ``FastRhs(model)(t, x)`` for x of shape (24,) or (..., 24).
 
@@ -156,6 +240,8 @@ class FastRhs:
     singular : "raise" (default, as ``Model.rhs``): a singular state raises
         :class:`numpy.linalg.LinAlgError`; "nan": its row of the result is NaN and the others
         are returned (for batches of independent trajectories, ``integrate.rk4_many``).
+    complex_rhs : where given, ``complex_rhs(t, x)`` evaluates complex states (``Model`` passes
+        its NumPy path, for complex-step derivatives); otherwise they raise TypeError.
 
     Raises
     ------
@@ -165,66 +251,52 @@ class FastRhs:
 
     Notes
     -----
-    One ctypes call per invocation; the C code loops over the batch (threads for large ones).
-    A state whose Eq. 3 (or Gamma_3, for the joint moments) is exactly singular makes the call
-    raise :class:`numpy.linalg.LinAlgError`, as ``Model.rhs`` does (or gives NaN, see
-    ``singular``); ``last_status`` then holds the per-state codes (0 ok, 1 mass matrix,
-    2 Gamma_3). Non-finite states give NaN, not errors. Safe to call from several threads
-    (single states are serialized by a lock).
+    :attr:`call` is the compiled callable itself, a CPython extension type (about 0.1 us per
+    call; through ctypes, about 2 us, where Python's headers are missing). The C code loops
+    over the batch, with threads for large ones and the GIL released. A state whose Eq. 3 (or
+    Gamma_3, for the joint moments) is exactly singular makes the call raise
+    :class:`numpy.linalg.LinAlgError`, as ``Model.rhs`` does (or gives NaN, see ``singular``);
+    ``last_status`` then holds the per-state codes (0 ok, 1 mass matrix, 2 Gamma_3).
+    Non-finite states give NaN, not errors. Safe to call from several threads.
     """
 
-    def __init__(self, model, threads: int | None = None, singular: str = "raise") -> None:
+    def __init__(self, model, threads: int | None = None, singular: str = "raise",
+                 complex_rhs=None) -> None:
         if singular not in ("raise", "nan"):
             raise ValueError(f"singular must be 'raise' or 'nan', got {singular!r}")
         self._raise_singular = singular == "raise"
-        lib = _load()
-        self._P, self._F, self._atm, self._wind, self._aero = _pack(model)
-        self._ctx = lib.prps_rhs_new(self._P.ctypes.data, self._F.ctypes.data,
-                                     self._atm.ctypes.data, self._wind.ctypes.data,
-                                     self._aero.ctypes.data)
-        if not self._ctx:
-            raise MemoryError("prps_rhs_new")
-        self._finalizer = weakref.finalize(self, lib.prps_rhs_free, self._ctx)
-        self._eval = lib.prps_rhs_eval
-        self.threads = _default_threads() if threads is None else max(1, int(threads))
+        self._complex_rhs = complex_rhs
+        ext = _load_ext()
+        arrays = _pack(model)
+        n = _default_threads() if threads is None else max(1, int(threads))
         self.last_status = np.zeros(0, dtype=np.intc)
-        # one state: preallocated buffers (their pointers taken once), guarded for threads
-        self._lock = threading.Lock()
-        self._x1 = np.empty(N_X)
-        self._dx1 = np.empty(N_X)
-        self._st1 = np.zeros(1, dtype=np.intc)
-        self._p1 = (self._x1.ctypes.data, self._dx1.ctypes.data, self._st1.ctypes.data)
+        kind = ext.Rhs if ext is not None else _CtypesRhs
+        #: the compiled callable ``call(t, x) -> dx`` (what ``__call__`` forwards to)
+        self.call = kind(*arrays, n, self._convert, self._failed)
+
+    @property
+    def threads(self) -> int:
+        """Threads that share a large batch."""
+        return self.call.threads
+
+    @threads.setter
+    def threads(self, n: int) -> None:
+        self.call.threads = max(1, int(n))
 
     def __call__(self, t: float, x) -> np.ndarray:
         """dx/dt = [q_dot, u_dot] at time t (one value for the batch), shaped like x."""
-        if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (N_X,):
-            with self._lock:
-                self._x1[:] = x
-                px, pdx, pst = self._p1
-                try:
-                    bad = self._eval(self._ctx, 1, t, px, pdx, pst, 1)
-                except ctypes.ArgumentError:  # t not a Python number (a 0-d array, say)
-                    bad = self._eval(self._ctx, 1, float(t), px, pdx, pst, 1)
-                if bad:
-                    self._failed(self._st1.copy())
-                return self._dx1.copy()
-        return self._batch(t, x)
+        return self.call(t, x)
 
-    def _batch(self, t: float, x) -> np.ndarray:
+    def _convert(self, t, x) -> np.ndarray:
+        """What the compiled call does not take itself: other dtypes, views, lists, complex."""
         if np.iscomplexobj(x):
+            if self._complex_rhs is not None:
+                return self._complex_rhs(t, x)
             raise TypeError("FastRhs evaluates real states only (use Model.rhs)")
         x = np.ascontiguousarray(x, dtype=float)
         if x.ndim == 0 or x.shape[-1] != N_X:
             raise ValueError(f"x must have shape (..., {N_X}), got {x.shape}")
-        n = x.size // N_X
-        out = np.empty(x.shape)
-        if n == 0:
-            return out
-        status = np.empty(n, dtype=np.intc)
-        if self._eval(self._ctx, n, float(t), x.ctypes.data, out.ctypes.data,
-                      status.ctypes.data, self.threads):
-            self._failed(status)
-        return out
+        return self.call(t, x)
 
     def _failed(self, status: np.ndarray) -> None:
         self.last_status = status
@@ -237,11 +309,12 @@ class FastRhs:
                                     f"{bad[0]}")
 
 
-def fast_rhs(model, threads: int | None = None, singular: str = "raise") -> FastRhs | None:
+def fast_rhs(model, threads: int | None = None, singular: str = "raise",
+             complex_rhs=None) -> FastRhs | None:
     """A :class:`FastRhs` for ``model``, or None where it cannot be had (no compiler, or a
     model the C code does not support); compiler errors propagate."""
     try:
-        return FastRhs(model, threads, singular)
+        return FastRhs(model, threads, singular, complex_rhs)
     except (NoCompilerError, NotImplementedError):
         return None
 

@@ -162,7 +162,9 @@ class Model:
         if backend == "c":
             from prps import fastrhs
 
-            self._fast = fastrhs.fast_rhs(self)
+            self._fast = fastrhs.fast_rhs(self, complex_rhs=self._rhs_numpy)
+            if self._fast is not None:  # the compiled callable itself: no Python frame per call
+                self.rhs = self._fast.call
 
     # ----- state ---------------------------------------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -359,10 +361,12 @@ class Model:
         return self._evaluate(t, x)[3]
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
-        """dx/dt = [q_dot, u_dot], shape (..., 24). With backend "c" the whole evaluation runs in
-        C (prps.fastrhs, equal to this NumPy path to rounding); "numpy" is the reference."""
-        if self._fast is not None and not np.iscomplexobj(x):
-            return self._fast(t, x)
+        """dx/dt = [q_dot, u_dot], shape (..., 24). With backend "c" the instance's ``rhs`` is
+        the compiled callable of prps.fastrhs (equal to this NumPy path to rounding; complex
+        states, for complex-step derivatives, still take this path); "numpy" is the reference."""
+        return self._rhs_numpy(t, x)
+
+    def _rhs_numpy(self, t: float, x: np.ndarray) -> np.ndarray:
         kin, _, _, terms = self._evaluate(t, x)
         return np.concatenate([kin.qdot, terms.solve()], axis=-1)
 

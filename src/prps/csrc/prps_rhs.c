@@ -662,13 +662,13 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     int piv[NQ];
     double invd[NQ];
     for (int k = 0; k < 3; ++k) {
-        const double *I = inertia[k];
+        const double *Ik = inertia[k];
         const double *O0 = Om + 3 * k * NQ, *O1 = O0 + NQ, *O2 = O1 + NQ;
         for (int i = 0; i < 3; ++i) {
             double *row = IOm + (3 * k + i) * NQ;
             for (int jj = 0; jj < c->ob_n[k]; ++jj) {
                 int n = c->ob_c[k][jj];
-                row[n] = I[3 * i] * O0[n] + I[3 * i + 1] * O1[n] + I[3 * i + 2] * O2[n];
+                row[n] = Ik[3 * i] * O0[n] + Ik[3 * i + 1] * O1[n] + Ik[3 * i + 2] * O2[n];
             }
             const double *Vr = V + (3 * k + i) * NQ;
             double *mrow = mV + (3 * k + i) * NQ;

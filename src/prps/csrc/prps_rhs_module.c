@@ -1,0 +1,216 @@
+/* The CPython extension face of prps_rhs.c: a callable type, so that one right-hand-side
+   evaluation from Python costs one C call (about 0.1 us) instead of a ctypes call (about 2 us).
+
+   Compiled by prps/fastrhs.py after prps_rhs.c in one translation unit, which it opens with
+   Python.h and NumPy's arrayobject.h (defining PRPS_PYTHON). Without the Python headers the
+   bridge loads prps_rhs.c alone through ctypes.
+
+   Rhs(P, F, atm, wind, aero, threads, fallback, failed)
+       P, F, atm, wind, aero : the packed arrays of fastrhs._pack (kept alive by the object).
+       threads  : threads that share a large batch (attribute, settable).
+       fallback : fallback(t, x) is returned for an x that is not a C-contiguous float64 array of
+                  shape (..., 24) (lists, other dtypes, views); it converts and calls back.
+       failed   : failed(status) is called with the per-state codes when a state is singular;
+                  it may raise (the call then raises) or return (the NaN rows are returned).
+   Rhs(t, x) -> dx, a new array shaped like x. The GIL is released for batches of 64 or more.
+*/
+#include <structmember.h>
+
+typedef struct {
+    PyObject_HEAD
+    prps_ctx *ctx;
+    PyObject *arrays; /* tuple: P, F, atm, wind, aero (their buffers are ctx's pointers) */
+    PyObject *fallback;
+    PyObject *failed;
+    int threads;
+} RhsObject;
+
+static const double *buffer_of(PyObject *a, int typenum, const char *what)
+{
+    if (!PyArray_Check(a) || PyArray_TYPE((PyArrayObject *)a) != typenum ||
+        !PyArray_ISCARRAY_RO((PyArrayObject *)a)) {
+        PyErr_Format(PyExc_TypeError, "Rhs: %s must be a C-contiguous array of the packed type",
+                     what);
+        return NULL;
+    }
+    return (const double *)PyArray_DATA((PyArrayObject *)a);
+}
+
+static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
+{
+    PyObject *P, *F, *atm, *wind, *aero, *fallback, *failed;
+    int threads;
+    if (kw && PyDict_Size(kw)) {
+        PyErr_SetString(PyExc_TypeError, "Rhs takes positional arguments only");
+        return -1;
+    }
+    if (!PyArg_ParseTuple(args, "OOOOOiOO:Rhs", &P, &F, &atm, &wind, &aero, &threads, &fallback,
+                          &failed))
+        return -1;
+    const double *p = buffer_of(P, NPY_DOUBLE, "P"), *a = buffer_of(atm, NPY_DOUBLE, "atm"),
+                 *w = buffer_of(wind, NPY_DOUBLE, "wind"), *ae = buffer_of(aero, NPY_DOUBLE, "aero");
+    const long *f = (const long *)buffer_of(F, NPY_LONG, "F");
+    if (!p || !a || !w || !ae || !f) return -1;
+    if (PyArray_SIZE((PyArrayObject *)P) != P_COUNT ||
+        PyArray_SIZE((PyArrayObject *)F) != F_COUNT) {
+        PyErr_SetString(PyExc_ValueError, "Rhs: P or F has the wrong length (stale library?)");
+        return -1;
+    }
+    if (!PyCallable_Check(fallback) || !PyCallable_Check(failed)) {
+        PyErr_SetString(PyExc_TypeError, "Rhs: fallback and failed must be callable");
+        return -1;
+    }
+    prps_ctx *c = prps_rhs_new(p, f, a, w, ae);
+    if (!c) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    PyObject *arrays = PyTuple_Pack(5, P, F, atm, wind, aero);
+    if (!arrays) {
+        prps_rhs_free(c);
+        return -1;
+    }
+    if (self->ctx) prps_rhs_free(self->ctx);
+    Py_XSETREF(self->arrays, arrays);
+    Py_INCREF(fallback);
+    Py_XSETREF(self->fallback, fallback);
+    Py_INCREF(failed);
+    Py_XSETREF(self->failed, failed);
+    self->ctx = c;
+    self->threads = threads;
+    return 0;
+}
+
+static int Rhs_traverse(RhsObject *self, visitproc visit, void *arg)
+{
+    Py_VISIT(self->arrays);
+    Py_VISIT(self->fallback);
+    Py_VISIT(self->failed);
+    return 0;
+}
+
+static int Rhs_clear(RhsObject *self) /* the callbacks may refer back to us (bound methods) */
+{
+    Py_CLEAR(self->fallback);
+    Py_CLEAR(self->failed);
+    return 0;
+}
+
+static void Rhs_dealloc(RhsObject *self)
+{
+    PyObject_GC_UnTrack(self);
+    Rhs_clear(self);
+    Py_CLEAR(self->arrays);
+    if (self->ctx) prps_rhs_free(self->ctx);
+    self->ctx = NULL;
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+#define PRPS_GIL_BATCH 64 /* states from which the GIL is released */
+
+static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
+{
+    PyObject *tobj, *xobj;
+    if (!self->ctx || !self->fallback || !self->failed) {
+        PyErr_SetString(PyExc_RuntimeError, "Rhs: not initialised");
+        return NULL;
+    }
+    if (kw && PyDict_Size(kw)) {
+        PyErr_SetString(PyExc_TypeError, "Rhs(t, x) takes positional arguments only");
+        return NULL;
+    }
+    if (!PyArg_UnpackTuple(args, "Rhs", 2, 2, &tobj, &xobj)) return NULL;
+    PyArrayObject *x = (PyArrayObject *)xobj;
+    if (!PyArray_CheckExact(xobj) || PyArray_TYPE(x) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(x) ||
+        PyArray_NDIM(x) < 1 || PyArray_DIM(x, PyArray_NDIM(x) - 1) != NX)
+        return PyObject_CallFunctionObjArgs(self->fallback, tobj, xobj, NULL);
+    double t = PyFloat_AsDouble(tobj);
+    if (t == -1.0 && PyErr_Occurred()) return NULL;
+    npy_intp n = PyArray_SIZE(x) / NX;
+    PyArrayObject *out =
+        (PyArrayObject *)PyArray_SimpleNew(PyArray_NDIM(x), PyArray_DIMS(x), NPY_DOUBLE);
+    if (!out) return NULL;
+    if (n == 0) return (PyObject *)out;
+    int one, *status = n == 1 ? &one : (int *)malloc(sizeof(int) * (size_t)n);
+    if (!status) {
+        Py_DECREF(out);
+        return PyErr_NoMemory();
+    }
+    const double *xd = (const double *)PyArray_DATA(x);
+    double *dx = (double *)PyArray_DATA(out);
+    long bad;
+    if (n >= PRPS_GIL_BATCH) {
+        Py_BEGIN_ALLOW_THREADS
+        bad = prps_rhs_eval(self->ctx, (long)n, t, xd, dx, status, self->threads);
+        Py_END_ALLOW_THREADS
+    } else {
+        bad = prps_rhs_eval(self->ctx, (long)n, t, xd, dx, status, 1);
+    }
+    if (bad) {
+        npy_intp dims[1] = {n};
+        PyArrayObject *st = (PyArrayObject *)PyArray_SimpleNew(1, dims, NPY_INT);
+        PyObject *r = NULL;
+        if (st) {
+            int *sd = (int *)PyArray_DATA(st);
+            for (npy_intp i = 0; i < n; ++i) sd[i] = status[i];
+            r = PyObject_CallOneArg(self->failed, (PyObject *)st);
+            Py_DECREF(st);
+        }
+        if (status != &one) free(status);
+        if (!r) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        Py_DECREF(r);
+        return (PyObject *)out;
+    }
+    if (status != &one) free(status);
+    return (PyObject *)out;
+}
+
+static PyMemberDef Rhs_members[] = {
+    {"threads", T_INT, offsetof(RhsObject, threads), 0, "threads that share a large batch"},
+    {NULL, 0, 0, 0, NULL}};
+
+static PyTypeObject RhsType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "_prps_rhs.Rhs",
+    .tp_basicsize = sizeof(RhsObject),
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
+    .tp_traverse = (traverseproc)Rhs_traverse,
+    .tp_clear = (inquiry)Rhs_clear,
+    .tp_doc = "Rhs(P, F, atm, wind, aero, threads, fallback, failed): dx = rhs(t, x)",
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Rhs_init,
+    .tp_dealloc = (destructor)Rhs_dealloc,
+    .tp_call = (ternaryfunc)Rhs_call,
+    .tp_members = Rhs_members,
+};
+
+static PyObject *mod_abi(PyObject *self, PyObject *unused)
+{
+    return Py_BuildValue("iii", PRPS_RHS_ABI, P_COUNT, F_COUNT);
+}
+
+static PyMethodDef mod_methods[] = {
+    {"abi", mod_abi, METH_NOARGS, "(ABI version, packed doubles, packed flags)"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef prps_module = {PyModuleDef_HEAD_INIT, "_prps_rhs",
+                                         "prps's right-hand side in C (see prps.fastrhs)", -1,
+                                         mod_methods};
+
+PyMODINIT_FUNC PyInit__prps_rhs(void)
+{
+    import_array();
+    if (PyType_Ready(&RhsType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&prps_module);
+    if (!m) return NULL;
+    Py_INCREF(&RhsType);
+    if (PyModule_AddObject(m, "Rhs", (PyObject *)&RhsType) < 0) {
+        Py_DECREF(&RhsType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
