@@ -198,6 +198,87 @@ class CEmitter:
         return "\n".join(lines)
 
 
+def _structural(src: KernelSource, name: str, label: str) -> tuple[sp.Matrix, list[str]]:
+    """Output ``name`` as a matrix of symbols where the kernel's entry is not a constant (the
+    constants, 0 above all, stay numbers), and the C lines that read the symbols from ``o``."""
+    rows, cols = src.shapes[name]
+    m = sp.zeros(rows, cols)
+    reads = []
+    for sl in src.slots:
+        if sl.name == name and sl.expr.is_Number:  # a constant entry (0, 1, ...): used as such
+            m[sl.index] = sl.expr
+        elif sl.name == name:
+            i, j = sl.index
+            m[i, j] = sp.Symbol(f"{label}{i}_{j}")
+            reads.append(f"const double {label}{i}_{j} = o[{sl.offset}];")
+    return m, reads
+
+
+def assembly_c(src: KernelSource) -> str:
+    """Eq. 3's matrix and generalized forces in C, unrolled over the structural non-zeros of
+    Omega and V (the kernel's literal zeros drop out of the products symbolically).
+
+    ``prps_mass_matrix``: A = Omega^T [I] Omega + V^T [m] V (12 x 12, both triangles) from the
+    bodies' inertia matrices (each 3 x 3 row-major; the lower triangle is read: they are
+    symmetric) and masses. ``prps_generalized_forces``: b = Omega^T M + V^T F from the per-body
+    moment and force columns of Eq. 3's right side (9 each).
+    """
+    Om, om_reads = _structural(src, "Omega", "Om")
+    V, v_reads = _structural(src, "V", "V")
+    nb, n = Om.rows // 3, Om.cols
+    A = sp.zeros(n, n)
+    b = sp.zeros(n, 1)
+    inertia_reads, mass_reads, mf_reads = [], [], []
+    for k in range(nb):
+        I = sp.zeros(3, 3)
+        for i in range(3):
+            for j in range(i + 1):
+                I[i, j] = I[j, i] = sp.Symbol(f"I{k}_{i}{j}")
+                inertia_reads.append(f"const double I{k}_{i}{j} = inertia[{9 * k + 3 * i + j}];")
+        mk = sp.Symbol(f"m{k}")
+        mass_reads.append(f"const double m{k} = mass[{k}];")
+        Ok, Vk = Om[3 * k:3 * k + 3, :], V[3 * k:3 * k + 3, :]
+        A += Ok.T * (I * Ok) + Vk.T * (mk * Vk)
+        Mk = sp.Matrix([sp.Symbol(f"M{3 * k + i}") for i in range(3)])
+        Fk = sp.Matrix([sp.Symbol(f"F{3 * k + i}") for i in range(3)])
+        b += Ok.T * Mk + Vk.T * Fk
+        for i in range(3):
+            mf_reads.append(f"const double M{3 * k + i} = moment[{3 * k + i}], "
+                            f"F{3 * k + i} = force[{3 * k + i}];")
+    printer = C99CodePrinter()
+
+    def body(exprs, reads, prefix):
+        tmp, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(prefix), order="canonical")
+        used = set().union(*(e.free_symbols for e in exprs))
+        out = [f"    {r}" for r in reads if sp.Symbol(r.split()[2]) in used]
+        out += [f"    const double {t.name} = {printer.doprint(e)};" for t, e in tmp]
+        return out, reduced
+
+    lower = [(i, j) for i in range(n) for j in range(i + 1)]
+    lines = ["/* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, unrolled over the structural "
+             "non-zeros", "   of Omega and V: inertia[27] (3 x 3 per body, lower triangle read), "
+             "mass[3] -> A[144]. */",
+             "void prps_mass_matrix(const double *o, const double *inertia, const double *mass, "
+             "double *A)", "{"]
+    reads = om_reads + v_reads
+    code, reduced = body([A[i, j] for i, j in lower], reads + inertia_reads + mass_reads, "a")
+    lines += code
+    for (i, j), e in zip(lower, reduced, strict=True):
+        val = printer.doprint(e) if e != 0 else "0.0"
+        lines.append(f"    A[{n * i + j}] = {val};" if i == j else
+                     f"    A[{n * i + j}] = A[{n * j + i}] = {val};")
+    lines += ["}", "", "/* Eq. 3's right side, Omega^T {M'} + V^T {F'}: moment[9] and force[9] "
+              "(3 per body) -> b[12]. */",
+              "void prps_generalized_forces(const double *o, const double *moment, "
+              "const double *force, double *b)", "{"]
+    code, reduced = body(list(b), reads + mf_reads, "g")
+    lines += code
+    for i, e in enumerate(reduced):
+        lines.append(f"    b[{i}] = {printer.doprint(e) if e != 0 else '0.0'};")
+    lines += ["}", ""]
+    return "\n".join(lines)
+
+
 def emit_layout(d: Derivation, src: KernelSource, digest: str) -> str:
     """The names and packed layout, for the runtime (no SymPy needed to read it)."""
     offsets, off = {}, 0
@@ -231,6 +312,7 @@ def emit_all(d: Derivation, out_dir: Path, codegen_dir: Path) -> list[Path]:
         "layout.py": emit_layout(d, src, digest),
         "kinematics_numpy.py": NumPyEmitter().emit(src, digest),
         "kinematics.c": CEmitter().emit(src, digest),
+        "kane.c": header("//", digest) + assembly_c(src),
     }
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []

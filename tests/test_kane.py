@@ -176,3 +176,58 @@ def test_many_trajectories_stepped_together_equal_each_one_alone():
         one = prps.integrate.rk4(model.rhs, X0[i], 10.0, 0.01, [prps.simulation.SPLASHDOWN])
         assert one.t[-1] == pytest.approx(sol.t_end[i], abs=1e-9)
         np.testing.assert_allclose(sol.x_end[i], one.x[-1], rtol=1e-7, atol=1e-7)
+
+
+# ----- the generated assembly of Eq. 3 (prps_generated/kane.c), used by the C backend ------------
+def _kane_c():
+    """prps_generated/kane.c compiled with a driver that evaluates the kinematics kernel first."""
+    import ctypes
+    from importlib import resources
+
+    gen = resources.files("prps_generated")
+    src = (gen.joinpath("kinematics.c").read_text() + "\n" + gen.joinpath("kane.c").read_text()
+           + """
+void kane_eval(const double *q, const double *u, const double *p, const double *inertia,
+               const double *mass, const double *moment, const double *force, double *A,
+               double *b)
+{
+    double o[PRPS_KIN_NOUT];
+    prps_kinematics(1, q, u, p, 0, 0, 0, o);
+    prps_mass_matrix(o, inertia, mass, A);
+    prps_generalized_forces(o, moment, force, b);
+}
+""")
+    path = kinematics.compile_cached(src, "test_kane", ["-O2", "-fPIC", "-shared", "-std=c99"])
+    if path is None:
+        pytest.skip("no C compiler")
+    f = ctypes.CDLL(str(path)).kane_eval
+    f.argtypes = [ctypes.c_void_p] * 9
+    f.restype = None
+    return f
+
+
+def test_generated_assembly_equals_the_dense_products():
+    """kane.c's unrolled Omega^T [I] Omega + V^T [m] V and Omega^T M + V^T F (structural zeros
+    dropped symbolically) equal kane.mass_matrix's einsums and the dense products, at 1e-12 of
+    each result's largest entry (the same sums, in another order: rounding only), for random
+    states, symmetric positive definite inertias and random loads."""
+    f = _kane_c()
+    rng = np.random.default_rng(11)
+    kern = kinematics.kernel("numpy")
+    for _ in range(50):
+        q, u = rng.uniform(-1.2, 1.2, 12), rng.uniform(-2, 2, 12)
+        q[11] = rng.uniform(5, 40)
+        p = np.concatenate([rng.uniform(-30, 30, 3), rng.uniform(1, 80, 4)])
+        R = [np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(3)]
+        inertia = np.array([r @ np.diag(rng.uniform(1, 1e6, 3)) @ r.T for r in R])
+        mass = rng.uniform(1, 7e4, 3)
+        moment, force = rng.normal(0, 1e5, 9), rng.normal(0, 1e5, 9)
+        A, b = np.empty(144), np.empty(12)
+        args = [np.ascontiguousarray(a, dtype=float) for a in (q, u, p, inertia, mass, moment,
+                                                                force)]
+        f(*(a.ctypes.data for a in args), A.ctypes.data, b.ctypes.data)
+        k = kern(q, u, p)
+        A_ref = prps.kane.mass_matrix(k.Omega, k.V, mass, inertia)
+        b_ref = k.Omega.T @ moment + k.V.T @ force
+        assert np.max(np.abs(A.reshape(12, 12) - A_ref)) <= 1e-12 * np.max(np.abs(A_ref))
+        assert np.max(np.abs(b - b_ref)) <= 1e-12 * np.max(np.abs(b_ref))

@@ -96,7 +96,8 @@ def source() -> str:
     prelude = ["/* prps.fastrhs: offsets of the generated kernel's packed output (layout.py) */"]
     for name, macro in _OFFSET_MACROS.items():
         prelude.append(f"#define PRPS_OFF_{macro} {layout.OUTPUT_LAYOUT[name][0]}")
-    kin = resources.files("prps_generated").joinpath("kinematics.c").read_text()
+    gen = resources.files("prps_generated")
+    kin = gen.joinpath("kinematics.c").read_text() + "\n" + gen.joinpath("kane.c").read_text()
     rhs = resources.files("prps").joinpath("csrc", "prps_rhs.c").read_text()
     return "\n".join(prelude) + "\n" + kin + "\n#line 1 \"prps_rhs.c\"\n" + rhs
 
@@ -236,7 +237,7 @@ class FastRhs:
     ----------
     model : the :class:`prps.Model` whose right-hand side to evaluate (read once, here).
     threads : threads that share a large batch (default: the CPUs available, at most 8);
-        a batch gets one thread per 512 states at most (smaller ones run on the caller's).
+        a batch gets one thread per 128 states at most (smaller ones run on the caller's).
     singular : "raise" (default, as ``Model.rhs``): a singular state raises
         :class:`numpy.linalg.LinAlgError`; "nan": its row of the result is NaN and the others
         are returned (for batches of independent trajectories, ``integrate.rk4_many``).

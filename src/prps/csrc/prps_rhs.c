@@ -4,10 +4,10 @@
    properties with their time rates on second-order jets (jet.py, massprops.py, inflation.py),
    the generated kinematics kernel (prps_generated/kinematics.c), loads (gravity.py, riser.py,
    aero.py, wake.py, wind.py, atmosphere.py, Model._loads, Model._joint_j2) and Eq. 3 (kane.py)
-   solved by LU with partial pivoting. The order of the floating-point operations follows the
-   Python code wherever it is defined there (jets, mass properties, aerodynamics), so that the
-   two agree to rounding; sums over matrix products and the LU differ in order from NumPy and
-   LAPACK (see tests/test_fastrhs.py for the tolerance).
+   solved by LU without pivoting (the matrix is symmetric positive definite). The order of
+   the floating-point operations follows the Python code wherever it is defined there (jets,
+   mass properties, aerodynamics), so that the two agree to rounding; sums over matrix products (generated, prps_generated/kane.c) and
+   the LU differ in order from NumPy and LAPACK (see tests/test_fastrhs.py for the tolerance).
 
    Compiled by prps/fastrhs.py: the bridge prepends the output offsets of the generated kernel
    (from prps_generated/layout.py) and the text of prps_generated/kinematics.c. Compiled on its
@@ -28,6 +28,7 @@
 
 #ifndef PRPS_KIN_NOUT
 #include "kinematics.c"
+#include "kane.c"
 #endif
 
 /* Offsets of the generated kernel's packed output (prps_generated/layout.py OUTPUT_LAYOUT). */
@@ -88,12 +89,6 @@ typedef struct {
     const double *atm;
     const double *wind;
     const double *aero;
-    /* Structural non-zeros of the kernel's Omega and V (rows of 12), found once by evaluating it
-       at NaN: an entry that stays 0 is the literal 0.0 of the generated code. */
-    int ob_n[3], ob_c[3][NQ];    /* non-zero columns of each body's three rows of Omega */
-    int v_n[9], v_c[9][NQ];      /* of each row of V */
-    int omt_n[NQ], omt_r[NQ][9]; /* non-zero rows of each column of Omega */
-    int vt_n[NQ], vt_r[NQ][9];   /* of V */
 } prps_ctx;
 
 /* ---- jets (jet.py): value, first and second time rate ------------------------------------ */
@@ -469,30 +464,22 @@ static void lu_solve(const double *A, int n, const int *piv, double *b)
     }
 }
 
-/* The same for Eq. 3's 12 x 12 (sizes known to the compiler), keeping the reciprocals of U's
-   diagonal for the solves. */
-static int lu12(double *A, int *piv, double *invd)
+/* LU factorization of Eq. 3's 12 x 12 matrix in place (row-major, sizes known to the compiler),
+   without pivoting, keeping the reciprocals of U's diagonal for the solves. The matrix
+   Omega^T [I] Omega + V^T [m] V is symmetric positive definite by construction (masses > 0,
+   inertias positive definite, Omega and V of full rank), and Gaussian elimination without
+   pivoting is backward stable for such matrices (Golub and Van Loan, Matrix Computations,
+   4th ed., Sec. 4.2), so the pivot search of the general LU is not needed.
+   Returns 1 on a pivot <= 0: the matrix is singular (where LAPACK's getrf, which
+   np.linalg.solve uses, meets an exact zero pivot; rounding can make it slightly negative).
+   A NaN pivot goes on, so that NaN states give NaN results. */
+static int lu12(double *A, double *invd)
 {
 #pragma GCC unroll 12
     for (int k = 0; k < NQ; ++k) {
-        int p = k;
-        double best = fabs(A[k * NQ + k]);
-        for (int i = k + 1; i < NQ; ++i) {
-            double a = fabs(A[i * NQ + k]);
-            if (a > best) { best = a; p = i; }
-        }
-        piv[k] = p;
-        if (p != k) {
-            double *rk = A + k * NQ, *rp = A + p * NQ;
-            for (int j = 0; j < NQ; ++j) {
-                double tmp = rk[j];
-                rk[j] = rp[j];
-                rp[j] = tmp;
-            }
-        }
         const double *rk = A + k * NQ;
         double d = rk[k];
-        if (d == 0.0) return 1;
+        if (d <= 0.0) return 1;
         double inv = 1.0 / d;
         invd[k] = inv;
         for (int i = k + 1; i < NQ; ++i) {
@@ -507,15 +494,8 @@ static int lu12(double *A, int *piv, double *invd)
 
 /* Solve with the factors for nrhs right-hand sides b[r * NQ + i] at once (column-oriented
    substitutions: independent updates, so the right-hand sides and rows overlap in time). */
-static void lu12_solve(const double *A, const int *piv, const double *invd, double *b, int nrhs)
+static void lu12_solve(const double *A, const double *invd, double *b, int nrhs)
 {
-    for (int r = 0; r < nrhs; ++r) {
-        double *br = b + r * NQ;
-        for (int k = 0; k < NQ; ++k) {
-            int p = piv[k];
-            if (p != k) { double tmp = br[k]; br[k] = br[p]; br[p] = tmp; }
-        }
-    }
     for (int j = 0; j < NQ - 1; ++j)
         for (int i = j + 1; i < NQ; ++i) {
             double l = A[i * NQ + j];
@@ -654,51 +634,10 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     const double *pts = o + PRPS_OFF_POINTS;
     const double *Om = o + PRPS_OFF_OMEGA_P, *V = o + PRPS_OFF_V_P;
 
-    /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, and its LU factors */
-    /* Only structural non-zeros enter: the skipped products are 0 x (finite or not) exactly as
-       in the dense sums, except that a skipped 0 x NaN does not spread a NaN (it still reaches
-       the result through the entries that are not skipped). */
-    double A[NQ * NQ], IOm[9 * NQ] = {0}, mV[9 * NQ] = {0};
-    int piv[NQ];
-    double invd[NQ];
-    for (int k = 0; k < 3; ++k) {
-        const double *Ik = inertia[k];
-        const double *O0 = Om + 3 * k * NQ, *O1 = O0 + NQ, *O2 = O1 + NQ;
-        for (int i = 0; i < 3; ++i) {
-            double *row = IOm + (3 * k + i) * NQ;
-            for (int jj = 0; jj < c->ob_n[k]; ++jj) {
-                int n = c->ob_c[k][jj];
-                row[n] = Ik[3 * i] * O0[n] + Ik[3 * i + 1] * O1[n] + Ik[3 * i + 2] * O2[n];
-            }
-            const double *Vr = V + (3 * k + i) * NQ;
-            double *mrow = mV + (3 * k + i) * NQ;
-            for (int jj = 0; jj < c->v_n[3 * k + i]; ++jj) {
-                int n = c->v_c[3 * k + i][jj];
-                mrow[n] = mass[k] * Vr[n];
-            }
-        }
-    }
-    for (int m = 0; m < NQ; ++m) { /* row m of Omega^T (I Omega), then of V^T (m V), as the two
-                                        sums of kane.mass_matrix (12 accumulators each) */
-        double acc[NQ];
-        for (int n = 0; n < NQ; ++n) acc[n] = 0.0;
-        for (int ir = 0; ir < c->omt_n[m]; ++ir) {
-            int r = c->omt_r[m][ir];
-            double a = Om[r * NQ + m];
-            const double *iomr = IOm + r * NQ;
-            for (int n = 0; n < NQ; ++n) acc[n] += a * iomr[n];
-        }
-        double acv[NQ];
-        for (int n = 0; n < NQ; ++n) acv[n] = 0.0;
-        for (int ir = 0; ir < c->vt_n[m]; ++ir) {
-            int r = c->vt_r[m][ir];
-            double b = V[r * NQ + m];
-            const double *mvr = mV + r * NQ;
-            for (int n = 0; n < NQ; ++n) acv[n] += b * mvr[n];
-        }
-        for (int n = 0; n < NQ; ++n) A[m * NQ + n] = acc[n] + acv[n];
-    }
-    if (lu12(A, piv, invd)) return ST_SINGULAR_MASS;
+    /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V (generated, prps_generated/kane.c) */
+    double A[NQ * NQ], invd[NQ];
+    prps_mass_matrix(o, &inertia[0][0], mass, A);
+    if (lu12(A, invd)) return ST_SINGULAR_MASS;
 
     /* loads: gravity (Eq. 22), riser (Eq. 23) */
     double Fb[3][3] = {{0}}, Mb[3][3] = {{0}};
@@ -778,7 +717,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             double w = P[P_AL_W], zeta = P[P_AL_Z];
             double e[3 * NQ] = {0};
             for (int j = 0; j < 3; ++j) e[j * NQ + 5 + j] = 1.0;
-            lu12_solve(A, piv, invd, e, 3); /* columns 5, 6, 7 of M^-1 */
+            lu12_solve(A, invd, e, 3); /* columns 5, 6, 7 of M^-1 */
             for (int j = 0; j < 3; ++j) {
                 double m_eff = 1.0 / e[j * NQ + 5 + j];
                 double kj = m_eff * w * w;
@@ -827,18 +766,8 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             force[3 * k + i] = Fb[k][i] - mass_rate[k] * vk[i] - mass[k] * ak[i];
         }
     }
-    double bv[NQ]; /* Omega^T moment + V^T force, the two sums as in kane.KaneTerms.rhs */
-    for (int n = 0; n < NQ; ++n) b[n] = bv[n] = 0.0;
-    for (int r = 0; r < 9; ++r) {
-        const double *omr = Om + r * NQ, *vr = V + r * NQ;
-        double mr = moment[r], fr = force[r];
-        for (int n = 0; n < NQ; ++n) {
-            b[n] += omr[n] * mr;
-            bv[n] += vr[n] * fr;
-        }
-    }
-    for (int n = 0; n < NQ; ++n) b[n] += bv[n];
-    lu12_solve(A, piv, invd, b, 1);
+    prps_generalized_forces(o, moment, force, b); /* generated (kane.c) */
+    lu12_solve(A, invd, b, 1);
     for (int i = 0; i < NQ; ++i) {
         dx[i] = o[PRPS_OFF_QDOT + i];
         dx[NQ + i] = b[i];
@@ -879,7 +808,7 @@ static void *run_chunk_thread(void *arg)
 }
 
 #define PRPS_MAX_THREADS 64
-#define PRPS_MIN_CHUNK 512 /* states per thread below which a thread does not pay for itself */
+#define PRPS_MIN_CHUNK 128 /* states per thread below which a thread does not pay for itself */
 
 prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const double *wind_,
                        const double *aero)
@@ -891,29 +820,6 @@ prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const 
     c->atm = atm;
     c->wind = wind_;
     c->aero = aero;
-    double q[NQ], u[NQ], p[7], o[PRPS_KIN_NOUT];
-    for (int i = 0; i < NQ; ++i) q[i] = u[i] = NAN;
-    for (int i = 0; i < 7; ++i) p[i] = NAN;
-    prps_kinematics(1, q, u, p, 0, 0, 0, o);
-    for (int k = 0; k < 3; ++k) c->ob_n[k] = 0;
-    for (int r = 0; r < 9; ++r) {
-        c->v_n[r] = 0;
-        for (int n = 0; n < NQ; ++n)
-            if (o[PRPS_OFF_V_P + r * NQ + n] != 0.0) c->v_c[r][c->v_n[r]++] = n;
-    }
-    for (int n = 0; n < NQ; ++n) {
-        c->omt_n[n] = c->vt_n[n] = 0;
-        for (int r = 0; r < 9; ++r) {
-            if (o[PRPS_OFF_OMEGA_P + r * NQ + n] != 0.0) c->omt_r[n][c->omt_n[n]++] = r;
-            if (o[PRPS_OFF_V_P + r * NQ + n] != 0.0) c->vt_r[n][c->vt_n[n]++] = r;
-        }
-    }
-    for (int k = 0; k < 3; ++k)
-        for (int n = 0; n < NQ; ++n) {
-            int any = 0;
-            for (int i = 0; i < 3; ++i) any |= o[PRPS_OFF_OMEGA_P + (3 * k + i) * NQ + n] != 0.0;
-            if (any) c->ob_c[k][c->ob_n[k]++] = n;
-        }
     return c;
 }
 
