@@ -4,10 +4,10 @@
    properties with their time rates on second-order jets (jet.py, massprops.py, inflation.py),
    the generated kinematics kernel (prps_generated/kinematics.c), loads (gravity.py, riser.py,
    aero.py, wake.py, wind.py, atmosphere.py, Model._loads, Model._joint_j2) and Eq. 3 (kane.py)
-   solved by LU without pivoting (the matrix is symmetric positive definite). The order of
+   solved by LDL^T (the matrix is symmetric positive definite). The order of
    the floating-point operations follows the Python code wherever it is defined there (jets,
    mass properties, aerodynamics), so that the two agree to rounding; sums over matrix products (generated, prps_generated/kane.c) and
-   the LU differ in order from NumPy and LAPACK (see tests/test_fastrhs.py for the tolerance).
+   the LDL^T differ in order from NumPy and LAPACK (see tests/test_fastrhs.py for the tolerance).
 
    Compiled by prps/fastrhs.py: the bridge prepends the output offsets of the generated kernel
    (from prps_generated/layout.py) and the text of prps_generated/kinematics.c. Compiled on its
@@ -464,48 +464,51 @@ static void lu_solve(const double *A, int n, const int *piv, double *b)
     }
 }
 
-/* LU factorization of Eq. 3's 12 x 12 matrix in place (row-major, sizes known to the compiler),
-   without pivoting, keeping the reciprocals of U's diagonal for the solves. The matrix
-   Omega^T [I] Omega + V^T [m] V is symmetric positive definite by construction (masses > 0,
-   inertias positive definite, Omega and V of full rank), and Gaussian elimination without
-   pivoting is backward stable for such matrices (Golub and Van Loan, Matrix Computations,
-   4th ed., Sec. 4.2), so the pivot search of the general LU is not needed.
-   Returns 1 on a pivot <= 0: the matrix is singular (where LAPACK's getrf, which
-   np.linalg.solve uses, meets an exact zero pivot; rounding can make it slightly negative).
-   A NaN pivot goes on, so that NaN states give NaN results. */
-static int lu12(double *A, double *invd)
+/* LDL^T factorization of Eq. 3's 12 x 12 matrix (row-major; its lower triangle is read), sizes
+   known to the compiler. The matrix Omega^T [I] Omega + V^T [m] V is symmetric positive
+   definite by construction (masses > 0, inertias positive definite, Omega and V of full rank),
+   for which the factorization without pivoting is backward stable (Golub and Van Loan, Matrix
+   Computations, 4th ed., Secs. 4.1-4.2): half the operations of the general LU, no pivot search.
+   L (unit lower) overwrites A's strict lower triangle; invd[i] = 1 / D[i]. Returns 1 on a pivot
+   D[i] <= 0: the matrix is singular (where LAPACK's getrf, which np.linalg.solve uses, meets an
+   exact zero pivot; rounding can make it slightly negative). A NaN pivot goes on, so that NaN
+   states give NaN results. */
+static int ldl12(double *A, double *invd)
 {
+    double W[NQ * NQ]; /* W[i][k] = L[i][k] D[k] */
 #pragma GCC unroll 12
-    for (int k = 0; k < NQ; ++k) {
-        const double *rk = A + k * NQ;
-        double d = rk[k];
-        if (d <= 0.0) return 1;
-        double inv = 1.0 / d;
-        invd[k] = inv;
-        for (int i = k + 1; i < NQ; ++i) {
-            double *ri = A + i * NQ;
-            double l = ri[k] * inv;
-            ri[k] = l;
-            for (int j = k + 1; j < NQ; ++j) ri[j] -= l * rk[j];
+    for (int i = 0; i < NQ; ++i) {
+        double *ri = A + i * NQ, *wi = W + i * NQ;
+#pragma GCC unroll 12
+        for (int j = 0; j < i; ++j) {
+            const double *rj = A + j * NQ;
+            double s = ri[j];
+            for (int k = 0; k < j; ++k) s -= wi[k] * rj[k];
+            wi[j] = s;
+            ri[j] = s * invd[j];
         }
+        double d = ri[i];
+        for (int k = 0; k < i; ++k) d -= wi[k] * ri[k];
+        if (d <= 0.0) return 1;
+        invd[i] = 1.0 / d;
     }
     return 0;
 }
 
-/* Solve with the factors for nrhs right-hand sides b[r * NQ + i] at once (column-oriented
-   substitutions: independent updates, so the right-hand sides and rows overlap in time). */
-static void lu12_solve(const double *A, const double *invd, double *b, int nrhs)
+/* Solve L D L^T x = b with the factors, for nrhs right-hand sides b[r * NQ + i] at once. */
+static void ldl12_solve(const double *L, const double *invd, double *b, int nrhs)
 {
-    for (int j = 0; j < NQ - 1; ++j)
-        for (int i = j + 1; i < NQ; ++i) {
-            double l = A[i * NQ + j];
-            for (int r = 0; r < nrhs; ++r) b[r * NQ + i] -= l * b[r * NQ + j];
+    for (int r = 0; r < nrhs; ++r) {
+        double *x = b + r * NQ;
+        for (int i = 1; i < NQ; ++i) {
+            double s = x[i];
+            for (int k = 0; k < i; ++k) s -= L[i * NQ + k] * x[k];
+            x[i] = s;
         }
-    for (int j = NQ - 1; j >= 0; --j) {
-        for (int r = 0; r < nrhs; ++r) b[r * NQ + j] *= invd[j];
-        for (int i = 0; i < j; ++i) {
-            double u = A[i * NQ + j];
-            for (int r = 0; r < nrhs; ++r) b[r * NQ + i] -= u * b[r * NQ + j];
+        for (int i = 0; i < NQ; ++i) x[i] *= invd[i];
+        for (int i = NQ - 1; i >= 0; --i) { /* x_k -= L[i][k] x_i: the rows of L, contiguous */
+            double xi = x[i];
+            for (int k = 0; k < i; ++k) x[k] -= L[i * NQ + k] * xi;
         }
     }
 }
@@ -637,7 +640,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V (generated, prps_generated/kane.c) */
     double A[NQ * NQ], invd[NQ];
     prps_mass_matrix(o, &inertia[0][0], mass, A);
-    if (lu12(A, invd)) return ST_SINGULAR_MASS;
+    if (ldl12(A, invd)) return ST_SINGULAR_MASS;
 
     /* loads: gravity (Eq. 22), riser (Eq. 23) */
     double Fb[3][3] = {{0}}, Mb[3][3] = {{0}};
@@ -717,7 +720,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             double w = P[P_AL_W], zeta = P[P_AL_Z];
             double e[3 * NQ] = {0};
             for (int j = 0; j < 3; ++j) e[j * NQ + 5 + j] = 1.0;
-            lu12_solve(A, invd, e, 3); /* columns 5, 6, 7 of M^-1 */
+            ldl12_solve(A, invd, e, 3); /* columns 5, 6, 7 of M^-1 */
             for (int j = 0; j < 3; ++j) {
                 double m_eff = 1.0 / e[j * NQ + 5 + j];
                 double kj = m_eff * w * w;
@@ -767,7 +770,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         }
     }
     prps_generalized_forces(o, moment, force, b); /* generated (kane.c) */
-    lu12_solve(A, invd, b, 1);
+    ldl12_solve(A, invd, b, 1);
     for (int i = 0; i < NQ; ++i) {
         dx[i] = o[PRPS_OFF_QDOT + i];
         dx[NQ + i] = b[i];
