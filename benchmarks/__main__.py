@@ -209,18 +209,43 @@ def dispersion_runs(n: int) -> dict:
     return out
 
 
+def _count_ops(body: str) -> int:
+    """+, -, * and / in C code, a libm call as ~20 flops (pow(x, 2) as 1: GCC folds it to x*x)."""
+    squares = len(re.findall(r"\bpow\([^()]*, 2\)", body))
+    ops = sum(body.count(op) for op in (" + ", " - ", "*", "/"))
+    calls = sum(len(re.findall(rf"\b{f}\(", body)) for f in ("sin", "cos", "pow", "sqrt"))
+    return ops + 20 * (calls - squares) + squares
+
+
 def flops() -> dict:
-    """Floating-point operations per evaluation, counted from the generated C kernel."""
-    src = (ROOT / "src" / "prps_generated" / "kinematics.c").read_text()
-    body = src[src.index("for (long i"):]
-    ops = {op: len(re.findall(re.escape(op), body)) for op in ("+", "-", "*", "/")}
-    calls = {f: len(re.findall(rf"\b{f}\(", body)) for f in ("sin", "cos", "pow", "sqrt")}
-    kin = sum(ops.values()) + 20 * sum(calls.values())  # a libm call ~ 20 flops
-    n, nb = 12, 3
-    assembly = nb * (2 * 3 * 3 * n + 2 * 3 * n * n) + nb * 2 * 3 * n * n  # Omega^T I Omega, V^T m V
-    lu = 2 * n**3 // 3 + 2 * n * n
-    return {"kinematics_kernel": kin, "assembly": assembly, "lu_solve": lu,
-            "total_estimate": kin + assembly + lu + 600, "note": "+600 for force and mass models"}
+    """Floating-point operations per evaluation, counted from the generated C (the kinematics
+    kernel and Eq. 3's matrix and generalized forces) plus the LDL^T's operation count."""
+    gen = ROOT / "src" / "prps_generated"
+    kin = gen.joinpath("kinematics.c").read_text()
+    kin = kin[kin.index("for (long i"):]
+    kane = gen.joinpath("kane.c").read_text()
+    i = kane.index("void prps_generalized_forces")
+    n = 12
+    ldl = n**3 // 3 + 2 * n * n  # factor (n^3/3) and two triangular solves (2 n^2)
+    out = {"kinematics_kernel": _count_ops(kin), "eq3_matrix_generated": _count_ops(kane[:i]),
+           "generalized_forces_generated": _count_ops(kane[i:]), "ldlt_factor_and_solve": ldl,
+           "force_and_mass_models_estimate": 600}
+    out["total"] = sum(out.values())
+    mhz = None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("cpu MHz"):
+                mhz = float(line.split(":")[1])
+                break
+    except OSError:
+        pass
+    if mhz:
+        # the hardware's double-precision ceiling: 2 FMA units x 8 lanes (AVX-512) x 2 flops;
+        # scalar code (one double per instruction, two arithmetic ports): 2 flops per cycle
+        out["cpu_mhz"] = mhz
+        out["peak_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 32
+        out["scalar_ceiling_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 2
+    return out
 
 
 def breakdown() -> dict:
@@ -242,6 +267,52 @@ def breakdown() -> dict:
             "total_rhs_us": us(lambda: m.rhs(t, x)), "_": loads is not None}
 
 
+C_STAGES = ("mass_properties", "kinematics_kernel", "eq3_matrix_generated", "ldlt_factor",
+            "loads", "eq3_right_side_and_solve")
+
+
+def breakdown_c(quick: bool) -> dict:
+    """Where one C evaluation spends its time: a build of prps_rhs.c with -DPRPS_PROFILE (a clock
+    read between stages, its own cost taken off), one thread, 4096 end-to-end states per phase."""
+    import ctypes
+
+    from prps import fastrhs
+
+    path = kinematics.compile_cached(fastrhs.source(), "prps_rhs_profile",
+                                     fastrhs._FLAGS + ["-DPRPS_PROFILE"])
+    if path is None:
+        return {"_": "no C compiler"}
+    lib = ctypes.CDLL(str(path))
+    vp = ctypes.c_void_p
+    lib.prps_rhs_new.argtypes = [vp] * 5
+    lib.prps_rhs_new.restype = vp
+    lib.prps_rhs_eval.argtypes = [vp, ctypes.c_long, ctypes.c_double, vp, vp, vp, ctypes.c_int]
+    lib.prps_rhs_eval.restype = ctypes.c_long
+    lib.prps_rhs_profile.argtypes = [vp]
+    lib.prps_rhs_free.argtypes = [vp]
+    m = prps.Model(prps.load_case(CASES / "end_to_end.toml"))
+    arrays = fastrhs._pack(m)
+    ctx = lib.prps_rhs_new(*(a.ctypes.data for a in arrays))
+    n = 256 if quick else 4096
+    X = state(m, n=n)
+    out, status = np.empty_like(X), np.empty(n, dtype=np.intc)
+    res = {}
+    for t, phase in ((0.3, "deploying"), (1.5, "inflating"), (20.0, "open")):
+        lib.prps_rhs_eval(ctx, n, t, X.ctypes.data, out.ctypes.data, status.ctypes.data, 1)
+        prof = np.empty(len(C_STAGES) + 1)
+        lib.prps_rhs_profile(prof.ctypes.data)  # discard the warm-up
+        per_rep = []
+        for _ in range(2 if quick else 7):
+            lib.prps_rhs_eval(ctx, n, t, X.ctypes.data, out.ctypes.data, status.ctypes.data, 1)
+            lib.prps_rhs_profile(prof.ctypes.data)
+            per_rep.append(prof[:-1].copy())
+        med = np.median(per_rep, axis=0) * 1e6
+        res[f"{phase}_t{t:g}_us"] = {k: float(v) for k, v in zip(C_STAGES, med, strict=True)}
+        res[f"{phase}_t{t:g}_us"]["total"] = float(med.sum())
+    lib.prps_rhs_free(ctx)
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (the test suite's smoke run)")
@@ -256,7 +327,8 @@ def main(argv=None) -> int:
            "many_trajectories_one_batch": many_trajectories(50 if a.quick else 1000, a.quick),
            "dispersion_study": dispersion_runs(4 if a.quick else 1000),
            "flops_per_evaluation": flops(),
-           "breakdown_single_state": breakdown()}
+           "breakdown_single_state": breakdown(),
+           "breakdown_c_per_state": breakdown_c(a.quick)}
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
     print(table(res))
     return 0
@@ -272,11 +344,37 @@ def table(res: dict) -> str:
             else:
                 lines.append(f"  {k:<48} {v!s:>14}")
     s = res["single_state_evals_per_s"]
-    if isinstance(s.get("pydy_cython"), float):
-        lines.append("\nratios (same run)")
+    lines.append("\nagainst the targets (same run)")
+    if isinstance(s.get("pydy_cython"), float) and isinstance(s.get("usual_sympy_lambdify"), float):
         for b in ("numpy", "c"):
-            lines.append(f"  prps bare {b} / PyDy-Cython: {s[f'prps_bare_{b}'] / s['pydy_cython']:.3g}; "
-                         f"/ usual: {s[f'prps_bare_{b}'] / s['usual_sympy_lambdify']:.3g}")
+            lines.append(f"  prps bare {b} / PyDy-Cython: {s[f'prps_bare_{b}'] / s['pydy_cython']:.3g}"
+                         f" (target 4); / usual: {s[f'prps_bare_{b}'] / s['usual_sympy_lambdify']:.3g}"
+                         " (target 100)")
+    for b, target in (("c", 30.0), ("numpy", 60.0)):
+        us = [1e6 / v for k, v in s.items() if k.startswith("prps_full_") and k.endswith(f"_{b}")]
+        lines.append(f"  full physics, single state, {b}: {min(us):.3g}-{max(us):.3g} us "
+                     f"(target < {target:g} us)")
+    bt = res["batched_state_evals_per_s"]
+    big = max((int(k.rsplit("_", 1)[1]), v) for k, v in bt.items() if k.startswith("c_batch_"))
+    line = f"  c batch {big[0]}: {big[1] / 1e6:.3g} M/s (target 2 M/s)"
+    if isinstance(s.get("pydy_cython"), float):
+        line += f"; {big[1] / s['pydy_cython']:.3g}x PyDy-Cython single-state (target 20x)"
+    lines.append(line)
+    e = res["end_to_end"]
+    lines.append(f"  end-to-end wall (c): {e['wall_s_c']:.3g} s (target < 1.5 s)")
+    conv = e.get("convergence_vs_DOP853_rtol1e-10", {})
+    if conv:
+        worst = max(v["landing_miss_m"] for v in conv.values())
+        lines.append(f"  landing miss vs DOP853, worst of the step sizes: {worst:.3g} m (target < 1 m)")
+    mt = res["many_trajectories_one_batch"]
+    lines.append(f"  {mt['trajectories']} trajectories in one batch: {mt['wall_s']:.3g} s "
+                 "(target < 30 s for 1000)")
+    fl = res["flops_per_evaluation"]
+    if "scalar_ceiling_gflops_all_cores" in fl:
+        g = fl["total"] * big[1] / 1e9
+        lines.append(f"  c batch {big[0]}: {g:.3g} GFLOP/s = {g / fl['scalar_ceiling_gflops_all_cores']:.0%}"
+                     f" of the scalar-code ceiling, {g / fl['peak_gflops_all_cores']:.1%} of the "
+                     "SIMD peak")
     return "\n".join(lines)
 
 

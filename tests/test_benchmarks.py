@@ -19,8 +19,12 @@ def test_benchmark_smoke_run_reports_every_section(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(out.read_text())
     for section in ("single_state_evals_per_s", "batched_state_evals_per_s", "end_to_end",
-                    "flops_per_evaluation", "breakdown_single_state"):
+                    "flops_per_evaluation", "breakdown_single_state", "breakdown_c_per_state",
+                    "many_trajectories_one_batch"):
         assert section in res
+    assert "against the targets" in r.stdout
+    for phase in res["breakdown_c_per_state"].values():  # every stage timed, the sum positive
+        assert phase["total"] > 0 and all(v >= 0 for v in phase.values())
     s = res["single_state_evals_per_s"]
     # the baselines agree with prps on u_dot (the same check as tests/test_baselines.py)
     for key in ("usual_max_rel_diff", "pydy_max_rel_diff"):

@@ -580,11 +580,46 @@ static double pressure_ratio(double r_over_d, double z, double a, double k, doub
 }
 
 /* ---- one state --------------------------------------------------------------------------- */
+/* ---- stage timing (benchmarks only: a build with -DPRPS_PROFILE, run on one thread) ------- */
+#ifdef PRPS_PROFILE
+#include <time.h>
+enum { PROF_MASS, PROF_KIN, PROF_MATRIX, PROF_FACTOR, PROF_LOADS, PROF_SOLVE, PROF_N };
+static double prof_acc[PROF_N];
+static long prof_states;
+static double prof_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+#define PROF_START double prof_t0 = prof_now(), prof_t1; ++prof_states
+#define PROF_MARK(k) (prof_t1 = prof_now(), prof_acc[k] += prof_t1 - prof_t0, prof_t0 = prof_t1)
+/* out[0..5]: seconds per state in each stage (the clock's own cost taken off), out[6]: states.
+   Resets the accumulators. */
+void prps_rhs_profile(double *out)
+{
+    double t0 = prof_now(), t1 = t0;
+    for (int i = 0; i < 100000; ++i) t1 = prof_now();
+    double per_mark = (t1 - t0) / 100000.0;
+    for (int k = 0; k < PROF_N; ++k) {
+        double v = prof_states ? prof_acc[k] / (double)prof_states - per_mark : 0.0;
+        out[k] = v > 0.0 ? v : 0.0;
+        prof_acc[k] = 0.0;
+    }
+    out[PROF_N] = (double)prof_states;
+    prof_states = 0;
+}
+#else
+#define PROF_START
+#define PROF_MARK(k)
+#endif
+
 static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double *dx)
 {
     const double *P = c->P;
     const long *F = c->F;
     double o[PRPS_KIN_NOUT];
+    PROF_START;
 
     /* mass_state */
     pmass pmv;
@@ -631,8 +666,10 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     double kp[7] = {P[P_RJ1], P[P_RJ1 + 1], P[P_RJ1 + 2], pm->L_cm.v, L_x0, L_t, pm->L_cm.dd};
     double L_cm = kp[3];
 
+    PROF_MARK(PROF_MASS);
     /* kinematics */
     prps_kinematics(1, x, x + NQ, kp, 0, 0, 0, o);
+    PROF_MARK(PROF_KIN);
     const double *C1 = o + PRPS_OFF_C_NB, *C2 = C1 + 9, *C3 = C1 + 18;
     const double *pts = o + PRPS_OFF_POINTS;
     const double *Om = o + PRPS_OFF_OMEGA_P, *V = o + PRPS_OFF_V_P;
@@ -640,7 +677,9 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V (generated, prps_generated/kane.c) */
     double A[NQ * NQ], invd[NQ];
     prps_mass_matrix(o, &inertia[0][0], mass, A);
+    PROF_MARK(PROF_MATRIX);
     if (ldl12(A, invd)) return ST_SINGULAR_MASS;
+    PROF_MARK(PROF_FACTOR);
 
     /* loads: gravity (Eq. 22), riser (Eq. 23) */
     double Fb[3][3] = {{0}}, Mb[3][3] = {{0}};
@@ -754,6 +793,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         for (int i = 0; i < 3; ++i) Fb[2][i] += mass_rate[2] * wv[i];
     }
 
+    PROF_MARK(PROF_LOADS);
     /* Eq. 3's right side */
     double moment[9], force[9], b[NQ];
     for (int k = 0; k < 3; ++k) {
@@ -771,6 +811,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     }
     prps_generalized_forces(o, moment, force, b); /* generated (kane.c) */
     ldl12_solve(A, invd, b, 1);
+    PROF_MARK(PROF_SOLVE);
     for (int i = 0; i < NQ; ++i) {
         dx[i] = o[PRPS_OFF_QDOT + i];
         dx[NQ + i] = b[i];
