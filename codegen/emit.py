@@ -161,11 +161,52 @@ class NumPyEmitter:
         return body
 
 
+class VectorCPrinter(C99CodePrinter):
+    """C for GCC/Clang vector types (``PRPS_VD``, ``PRPS_W`` lanes of double): the elementary
+    functions become lane loops (``prps_vsin``...), small integer powers products. Every
+    operation is the scalar code's, lane by lane, so the results are bitwise equal."""
+
+    _LANEWISE = ("sin", "cos", "tan", "sqrt", "exp", "log")
+
+    def __init__(self) -> None:
+        super().__init__({"user_functions": {f: f"prps_v{f}" for f in self._LANEWISE}})
+
+    def _print_Pow(self, expr):
+        b, e = expr.base, expr.exp
+        if e.is_Integer and 2 <= e <= 4:  # GCC folds the scalar pow(x, n) to these products
+            x = self.parenthesize(b, 100)
+            return "(" + "*".join([x] * int(e)) + ")"
+        if e == -1:
+            return f"1.0/{self.parenthesize(b, 100)}"
+        raise NotImplementedError(f"no vector form for the power {expr}")
+
+
+def vector_value(printer: "VectorCPrinter", expr: sp.Expr) -> str:
+    """An expression as a vector: constants (0, 1, ...) broadcast from zero_, exactly."""
+    if expr == 0:
+        return "zero_"
+    if expr.is_Number:
+        return f"(zero_ + {printer.doprint(sp.Float(expr, 17))})"
+    return printer.doprint(expr)
+
+
+def vector_helpers() -> list[str]:
+    """The lane loops VectorCPrinter calls (defined once, in kinematics.c)."""
+    out = []
+    for f in VectorCPrinter._LANEWISE:
+        out.append(f"static inline PRPS_VD prps_v{f}(PRPS_VD x) {{ PRPS_VD r; "
+                   f"for (int l = 0; l < PRPS_W; ++l) r[l] = {f}(x[l]); return r; }}")
+    return out
+
+
 class CEmitter:
-    """Prints the kernel as a C99 function looping over a batch of states (packed output)."""
+    """Prints the kernel as a C99 function looping over a batch of states (packed output), and,
+    for an includer that defines the vector type PRPS_VD of PRPS_W doubles, the same kernel on
+    PRPS_W states at once (component-major: one vector per input and output component)."""
 
     def __init__(self) -> None:
         self.c = C99CodePrinter()
+        self.v = VectorCPrinter()
 
     def emit(self, src: KernelSource, digest: str) -> str:
         lines = [header("//", digest).rstrip("\n"), "/* Generated kinematics kernel (C99)."]
@@ -195,6 +236,21 @@ class CEmitter:
             val = "0.0" if sl.expr == 0 else self.c.doprint(sl.expr)
             lines.append(f"{ind}o[{sl.offset}] = {val};")
         lines += ["    }", "}", ""]
+        lines += ["#ifdef PRPS_VD", "/* prps_kinematics on PRPS_W states at once: q[12], u[12], "
+                  "p[7], o[PRPS_KIN_NOUT] hold one", "   vector of PRPS_W lanes (states) per "
+                  "component; the same operations, lane by lane. */"]
+        lines += vector_helpers()
+        lines += ["", "void prps_kinematics_v(const PRPS_VD *q, const PRPS_VD *u, const PRPS_VD *p, "
+                  "PRPS_VD *o)", "{", "    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
+        ind = " " * 4
+        for arg, syms in src.arguments:
+            for k, s_ in enumerate(syms):
+                lines.append(f"{ind}const PRPS_VD {s_.name} = {arg}[{k}];")
+        for s_, e in src.prelude + src.temporaries:
+            lines.append(f"{ind}const PRPS_VD {s_.name} = {self.v.doprint(e)};")
+        for sl in src.slots:
+            lines.append(f"{ind}o[{sl.offset}] = {vector_value(self.v, sl.expr)};")
+        lines += ["}", "#endif", ""]
         return "\n".join(lines)
 
 
@@ -245,38 +301,55 @@ def assembly_c(src: KernelSource) -> str:
         for i in range(3):
             mf_reads.append(f"const double M{3 * k + i} = moment[{3 * k + i}], "
                             f"F{3 * k + i} = force[{3 * k + i}];")
-    printer = C99CodePrinter()
-
-    def body(exprs, reads, prefix):
+    def body(exprs, reads, prefix, printer, ctype):
         tmp, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(prefix), order="canonical")
         used = set().union(*(e.free_symbols for e in exprs))
-        out = [f"    {r}" for r in reads if sp.Symbol(r.split()[2]) in used]
-        out += [f"    const double {t.name} = {printer.doprint(e)};" for t, e in tmp]
+        out = [f"    {r.replace('const double', 'const ' + ctype)}" for r in reads
+               if sp.Symbol(r.split()[2]) in used]
+        out += [f"    const {ctype} {t.name} = {printer.doprint(e)};" for t, e in tmp]
         return out, reduced
 
+    lines = []
+    for printer, ctype, suffix, vec in ((C99CodePrinter(), "double", "", False),
+                                        (VectorCPrinter(), "PRPS_VD", "_v", True)):
+        lines += _assembly_functions(A, b, n, om_reads + v_reads, inertia_reads + mass_reads,
+                                     mf_reads, body, printer, ctype, suffix, vec)
+    return "\n".join(lines)
+
+
+def _assembly_functions(A, b, n, reads, im_reads, mf_reads, body, printer, ctype, suffix, vec):
+    """The two functions of :func:`assembly_c` for one element type (double, or PRPS_VD)."""
+    zero = "zero_" if vec else "0.0"
+
     lower = [(i, j) for i in range(n) for j in range(i + 1)]
-    lines = ["/* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, unrolled over the structural "
-             "non-zeros", "   of Omega and V: inertia[27] (3 x 3 per body, lower triangle read), "
-             "mass[3] -> A[144]. */",
-             "void prps_mass_matrix(const double *o, const double *inertia, const double *mass, "
-             "double *A)", "{"]
-    reads = om_reads + v_reads
-    code, reduced = body([A[i, j] for i, j in lower], reads + inertia_reads + mass_reads, "a")
+    lines = ["#ifdef PRPS_VD", "/* The same on PRPS_W states at once: every argument one vector "
+             "per component. */"] if vec else []
+    lines += ["/* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, unrolled over the structural "
+              "non-zeros", "   of Omega and V: inertia[27] (3 x 3 per body, lower triangle read), "
+              "mass[3] -> A[144]. */",
+              f"void prps_mass_matrix{suffix}(const {ctype} *o, const {ctype} *inertia, "
+              f"const {ctype} *mass, {ctype} *A)", "{"]
+    if vec:
+        lines += ["    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
+    code, reduced = body([A[i, j] for i, j in lower], reads + im_reads, "a", printer, ctype)
     lines += code
     for (i, j), e in zip(lower, reduced, strict=True):
-        val = printer.doprint(e) if e != 0 else "0.0"
+        val = vector_value(printer, e) if vec else (printer.doprint(e) if e != 0 else zero)
         lines.append(f"    A[{n * i + j}] = {val};" if i == j else
                      f"    A[{n * i + j}] = A[{n * j + i}] = {val};")
     lines += ["}", "", "/* Eq. 3's right side, Omega^T {M'} + V^T {F'}: moment[9] and force[9] "
               "(3 per body) -> b[12]. */",
-              "void prps_generalized_forces(const double *o, const double *moment, "
-              "const double *force, double *b)", "{"]
-    code, reduced = body(list(b), reads + mf_reads, "g")
+              f"void prps_generalized_forces{suffix}(const {ctype} *o, const {ctype} *moment, "
+              f"const {ctype} *force, {ctype} *b)", "{"]
+    if vec:
+        lines += ["    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
+    code, reduced = body(list(b), reads + mf_reads, "g", printer, ctype)
     lines += code
     for i, e in enumerate(reduced):
-        lines.append(f"    b[{i}] = {printer.doprint(e) if e != 0 else '0.0'};")
-    lines += ["}", ""]
-    return "\n".join(lines)
+        val = vector_value(printer, e) if vec else (printer.doprint(e) if e != 0 else zero)
+        lines.append(f"    b[{i}] = {val};")
+    lines += ["}", "#endif", ""] if vec else ["}", ""]
+    return lines
 
 
 def emit_layout(d: Derivation, src: KernelSource, digest: str) -> str:

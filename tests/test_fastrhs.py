@@ -386,3 +386,18 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def test_vector_lanes_are_independent_and_equal_single_states():
+    """The batch path evaluates fastrhs.VECTOR_WIDTH states per vector: every lane equals its
+    single-state evaluation bit for bit, whatever its neighbours (a NaN, a singular pivot), and
+    batches that do not fill the last vector take the one-state code for the rest."""
+    model = _model(END_TO_END, {})
+    fast = fastrhs.FastRhs(model, threads=1)
+    for t in (0.3, 20.0):  # deploying (the alignment spring's solves), open
+        xs = random_states(model, 7, 29)
+        xs[2, 3] = np.nan  # a NaN lane beside a finite one
+        out = fast(t, xs)
+        for k in range(7):
+            np.testing.assert_array_equal(out[k], fast(t, xs[k]))
+        assert np.isnan(out[2, 12:]).any() and np.all(np.isfinite(out[[0, 1, 3, 4, 5, 6]]))

@@ -61,6 +61,9 @@ P_LAYOUT = (
 F_LAYOUT = ("tension_only", "variable_parachute", "rho_varies", "schedule", "payload_aero",
             "parachute_aero", "wake", "atm_kind", "atm_n", "wind_n", "poly")
 _N_POLY = 12
+#: states per vector in the batch path (2: SSE2, every x86-64; the vector code's results equal
+#: the one-state code's bit for bit)
+VECTOR_WIDTH = 2
 _ATM_CONSTANT, _ATM_GRID, _ATM_TABLE = 0, 1, 2
 _PM_FIELDS = ("inertial_mass", "material_mass", "included_mass", "apparent_mass", "L_cm",
               "material_cg", "Ixx", "Iyy", "Izz")
@@ -93,7 +96,12 @@ def _check_layout() -> None:
 def source() -> str:
     """The C translation unit: kernel output offsets, the generated kernel, prps_rhs.c."""
     _check_layout()
-    prelude = ["/* prps.fastrhs: offsets of the generated kernel's packed output (layout.py) */"]
+    prelude = ["/* prps.fastrhs: the vector type of the batch path (GCC and Clang), PRPS_W states",
+               "   per vector; -DPRPS_W=1 turns it off */", "#ifndef PRPS_W",
+               f"#define PRPS_W {VECTOR_WIDTH}", "#endif", "#if PRPS_W > 1 && defined(__GNUC__)",
+               "typedef double prps_vd __attribute__((vector_size(8 * PRPS_W)));",
+               "#define PRPS_VD prps_vd", "#endif",
+               "/* prps.fastrhs: offsets of the generated kernel's packed output (layout.py) */"]
     for name, macro in _OFFSET_MACROS.items():
         prelude.append(f"#define PRPS_OFF_{macro} {layout.OUTPUT_LAYOUT[name][0]}")
     gen = resources.files("prps_generated")

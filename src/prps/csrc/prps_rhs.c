@@ -592,7 +592,7 @@ static double prof_now(void)
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
-#define PROF_START double prof_t0 = prof_now(), prof_t1; ++prof_states
+#define PROF_START(n) double prof_t0 = prof_now(), prof_t1; prof_states += (n)
 #define PROF_MARK(k) (prof_t1 = prof_now(), prof_acc[k] += prof_t1 - prof_t0, prof_t0 = prof_t1)
 /* out[0..5]: seconds per state in each stage (the clock's own cost taken off), out[6]: states.
    Resets the accumulators. */
@@ -610,18 +610,21 @@ void prps_rhs_profile(double *out)
     prof_states = 0;
 }
 #else
-#define PROF_START
+#define PROF_START(n)
 #define PROF_MARK(k)
 #endif
 
-static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double *dx)
+/* The state's mass properties (Model.mass_state): everything Eq. 3 needs of the bodies' masses,
+   inertias and their rates, and the kinematics kernel's parameters kp. */
+typedef struct {
+    double mass[3], mass_rate[3], inertia[3][9], inertia_rate[3][9], material[3];
+    double offset, kp[7], L_cm, L_x0, L_t;
+} mstate;
+
+static void mass_stage(const prps_ctx *c, const tstate *ts, const double *x, mstate *ms)
 {
     const double *P = c->P;
     const long *F = c->F;
-    double o[PRPS_KIN_NOUT];
-    PROF_START;
-
-    /* mass_state */
     pmass pmv;
     const pmass *pm;
     double L = x[11], dL = x[NQ + 11];
@@ -645,43 +648,51 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     double L_t = pm->L_cm.d - L_x0 * x[NQ + 8];
     double m2 = P[P_M2];
     double It = m2 * L * L / 12.0, It_dot = m2 * L * dL / 6.0;
-    double mass[3] = {P[P_M1], m2, pm->inertial.v};
-    double mass_rate[3] = {0.0, 0.0, pm->inertial.d};
-    double inertia[3][9], inertia_rate[3][9];
+    ms->mass[0] = P[P_M1];
+    ms->mass[1] = m2;
+    ms->mass[2] = pm->inertial.v;
+    ms->mass_rate[0] = ms->mass_rate[1] = 0.0;
+    ms->mass_rate[2] = pm->inertial.d;
     for (int i = 0; i < 9; ++i) {
-        inertia[0][i] = P[P_I1 + i];
-        inertia[1][i] = inertia[2][i] = 0.0;
-        inertia_rate[0][i] = inertia_rate[1][i] = inertia_rate[2][i] = 0.0;
+        ms->inertia[0][i] = P[P_I1 + i];
+        ms->inertia[1][i] = ms->inertia[2][i] = 0.0;
+        ms->inertia_rate[0][i] = ms->inertia_rate[1][i] = ms->inertia_rate[2][i] = 0.0;
     }
-    inertia[1][4] = inertia[1][8] = It; /* Eq. 30 */
-    inertia[2][0] = pm->Ixx.v;          /* Eqs. 31-32 */
-    inertia[2][4] = pm->Iyy.v;
-    inertia[2][8] = pm->Izz.v;
-    inertia_rate[1][4] = inertia_rate[1][8] = It_dot;
-    inertia_rate[2][0] = pm->Ixx.d;
-    inertia_rate[2][4] = pm->Iyy.d;
-    inertia_rate[2][8] = pm->Izz.d;
-    double material[3] = {P[P_M1], m2, pm->material.v};
-    double offset = pm->material_cg.v - pm->L_cm.v;
+    ms->inertia[1][4] = ms->inertia[1][8] = It; /* Eq. 30 */
+    ms->inertia[2][0] = pm->Ixx.v;              /* Eqs. 31-32 */
+    ms->inertia[2][4] = pm->Iyy.v;
+    ms->inertia[2][8] = pm->Izz.v;
+    ms->inertia_rate[1][4] = ms->inertia_rate[1][8] = It_dot;
+    ms->inertia_rate[2][0] = pm->Ixx.d;
+    ms->inertia_rate[2][4] = pm->Iyy.d;
+    ms->inertia_rate[2][8] = pm->Izz.d;
+    ms->material[0] = P[P_M1];
+    ms->material[1] = m2;
+    ms->material[2] = pm->material.v;
+    ms->offset = pm->material_cg.v - pm->L_cm.v;
     double kp[7] = {P[P_RJ1], P[P_RJ1 + 1], P[P_RJ1 + 2], pm->L_cm.v, L_x0, L_t, pm->L_cm.dd};
-    double L_cm = kp[3];
+    for (int i = 0; i < 7; ++i) ms->kp[i] = kp[i];
+    ms->L_cm = kp[3];
+    ms->L_x0 = L_x0;
+    ms->L_t = L_t;
+}
 
-    PROF_MARK(PROF_MASS);
-    /* kinematics */
-    prps_kinematics(1, x, x + NQ, kp, 0, 0, 0, o);
-    PROF_MARK(PROF_KIN);
+/* Loads (Model._loads, Model._joint_j2) and the bracketed terms of Eq. 3's right side, per
+   body: moment = M - [I] alpha_r - [I_dot] omega - omega x [I] omega, force = F - [m_dot] v
+   - [m] a_r. A, invd: Eq. 3's LDL^T factors (the alignment spring's effective masses). */
+static int loads_stage(const prps_ctx *c, const tstate *ts, const double *x, const double *o,
+                       const mstate *ms, const double *A, const double *invd, double *moment,
+                       double *force)
+{
+    const double *P = c->P;
+    const long *F = c->F;
     const double *C1 = o + PRPS_OFF_C_NB, *C2 = C1 + 9, *C3 = C1 + 18;
     const double *pts = o + PRPS_OFF_POINTS;
-    const double *Om = o + PRPS_OFF_OMEGA_P, *V = o + PRPS_OFF_V_P;
+    const double *Om = o + PRPS_OFF_OMEGA_P;
+    const double L = x[11], dL = x[NQ + 11], L_cm = ms->L_cm, offset = ms->offset;
+    const double *material = ms->material, *mass = ms->mass, *mass_rate = ms->mass_rate;
 
-    /* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V (generated, prps_generated/kane.c) */
-    double A[NQ * NQ], invd[NQ];
-    prps_mass_matrix(o, &inertia[0][0], mass, A);
-    PROF_MARK(PROF_MATRIX);
-    if (ldl12(A, invd)) return ST_SINGULAR_MASS;
-    PROF_MARK(PROF_FACTOR);
-
-    /* loads: gravity (Eq. 22), riser (Eq. 23) */
+    /* gravity (Eq. 22), riser (Eq. 23) */
     double Fb[3][3] = {{0}}, Mb[3][3] = {{0}};
     double Fg[3][3];
     for (int k = 0; k < 3; ++k) {
@@ -726,7 +737,7 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         const jet f = ts->f, s = ts->s;
         double cp_x = f.v * P[P_PAR_CP] - L_cm;
         double r_b[3] = {cp_x, cp_x * 0.0, cp_x * 0.0}, pos[3], v_b[3], fa[3], ma[3], fn[3];
-        double L_cm_rate = L_x0 * x[NQ + 8] + L_t;
+        double L_cm_rate = ms->L_x0 * x[NQ + 8] + ms->L_t;
         air_velocity(c, o, 2, r_b, f.d * P[P_PAR_CP] - L_cm_rate, pos, v_b);
         double wake = 1.0;
         if (F[F_WAKE]) { /* Eqs. 26-27 */
@@ -793,15 +804,13 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
         for (int i = 0; i < 3; ++i) Fb[2][i] += mass_rate[2] * wv[i];
     }
 
-    PROF_MARK(PROF_LOADS);
-    /* Eq. 3's right side */
-    double moment[9], force[9], b[NQ];
+    /* Eq. 3's right side, the bracketed terms */
     for (int k = 0; k < 3; ++k) {
         const double *w = o + PRPS_OFF_OMEGA + 3 * k;
         double Iw[3], Ia[3], Idw[3], wIw[3];
-        matvec(inertia[k], w, Iw);
-        matvec(inertia[k], o + PRPS_OFF_ALPHA_R + 3 * k, Ia);
-        matvec(inertia_rate[k], w, Idw);
+        matvec(ms->inertia[k], w, Iw);
+        matvec(ms->inertia[k], o + PRPS_OFF_ALPHA_R + 3 * k, Ia);
+        matvec(ms->inertia_rate[k], w, Idw);
         cross(w, Iw, wIw);
         const double *vk = o + PRPS_OFF_V + 3 * k, *ak = o + PRPS_OFF_A_R + 3 * k;
         for (int i = 0; i < 3; ++i) {
@@ -809,7 +818,27 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
             force[3 * k + i] = Fb[k][i] - mass_rate[k] * vk[i] - mass[k] * ak[i];
         }
     }
-    prps_generalized_forces(o, moment, force, b); /* generated (kane.c) */
+    return ST_OK;
+}
+
+/* One state: dx = f(t, x). */
+static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double *dx)
+{
+    double o[PRPS_KIN_NOUT], A[NQ * NQ], invd[NQ], moment[9], force[9], b[NQ];
+    mstate ms;
+    PROF_START(1);
+    mass_stage(c, ts, x, &ms);
+    PROF_MARK(PROF_MASS);
+    prps_kinematics(1, x, x + NQ, ms.kp, 0, 0, 0, o); /* generated (kinematics.c) */
+    PROF_MARK(PROF_KIN);
+    prps_mass_matrix(o, &ms.inertia[0][0], ms.mass, A); /* Eq. 3's left side (kane.c) */
+    PROF_MARK(PROF_MATRIX);
+    if (ldl12(A, invd)) return ST_SINGULAR_MASS;
+    PROF_MARK(PROF_FACTOR);
+    int st = loads_stage(c, ts, x, o, &ms, A, invd, moment, force);
+    if (st) return st;
+    PROF_MARK(PROF_LOADS);
+    prps_generalized_forces(o, moment, force, b); /* Eq. 3's right side (kane.c) */
     ldl12_solve(A, invd, b, 1);
     PROF_MARK(PROF_SOLVE);
     for (int i = 0; i < NQ; ++i) {
@@ -818,6 +847,110 @@ static int eval_one(const prps_ctx *c, const tstate *ts, const double *x, double
     }
     return ST_OK;
 }
+
+#ifdef PRPS_VD
+/* ---- PRPS_W states at once: the generated parts on vectors (one lane per state) ------------- */
+typedef long prps_vl __attribute__((vector_size(sizeof(PRPS_VD))));
+
+/* ldl12 on vectors: the same operations lane by lane; bad[l] != 0 where lane l's pivot <= 0. */
+static void ldl12_v(PRPS_VD *A, PRPS_VD *invd, prps_vl *bad)
+{
+    PRPS_VD W[NQ * NQ];
+    prps_vl b = {0};
+#pragma GCC unroll 12
+    for (int i = 0; i < NQ; ++i) {
+        PRPS_VD *ri = A + i * NQ, *wi = W + i * NQ;
+#pragma GCC unroll 12
+        for (int j = 0; j < i; ++j) {
+            const PRPS_VD *rj = A + j * NQ;
+            PRPS_VD s = ri[j];
+            for (int k = 0; k < j; ++k) s -= wi[k] * rj[k];
+            wi[j] = s;
+            ri[j] = s * invd[j];
+        }
+        PRPS_VD d = ri[i];
+        for (int k = 0; k < i; ++k) d -= wi[k] * ri[k];
+        b |= (prps_vl)(d <= 0.0);
+        invd[i] = 1.0 / d;
+    }
+    *bad = b;
+}
+
+static void ldl12_solve_v(const PRPS_VD *L, const PRPS_VD *invd, PRPS_VD *x)
+{
+    for (int i = 1; i < NQ; ++i) {
+        PRPS_VD s = x[i];
+        for (int k = 0; k < i; ++k) s -= L[i * NQ + k] * x[k];
+        x[i] = s;
+    }
+    for (int i = 0; i < NQ; ++i) x[i] *= invd[i];
+    for (int i = NQ - 1; i >= 0; --i) {
+        PRPS_VD xi = x[i];
+        for (int k = 0; k < i; ++k) x[k] -= L[i * NQ + k] * xi;
+    }
+}
+
+/* PRPS_W consecutive states x[l * NX ...]: the same results as eval_one on each, bit for bit
+   (tests/test_fastrhs.py compares the batch with single states). */
+static void eval_block(const prps_ctx *c, const tstate *ts, const double *x, double *dx,
+                       int *status)
+{
+    enum { W_ = PRPS_W };
+    mstate ms[W_];
+    PRPS_VD qv[NQ], uv[NQ], pv[7], ov[PRPS_KIN_NOUT], Iv[27], mv[3], Av[NQ * NQ], invdv[NQ];
+    PRPS_VD momv[9], forv[9], bv[NQ];
+    prps_vl bad;
+    double o[PRPS_KIN_NOUT], A[NQ * NQ], invd[NQ], moment[9], force[9];
+    PROF_START(W_);
+    for (int l = 0; l < W_; ++l) mass_stage(c, ts, x + l * NX, &ms[l]);
+    for (int l = 0; l < W_; ++l) {
+        const double *xl = x + l * NX;
+        for (int i = 0; i < NQ; ++i) {
+            qv[i][l] = xl[i];
+            uv[i][l] = xl[NQ + i];
+        }
+        for (int i = 0; i < 7; ++i) pv[i][l] = ms[l].kp[i];
+        for (int i = 0; i < 27; ++i) Iv[i][l] = (&ms[l].inertia[0][0])[i];
+        for (int i = 0; i < 3; ++i) mv[i][l] = ms[l].mass[i];
+    }
+    PROF_MARK(PROF_MASS);
+    prps_kinematics_v(qv, uv, pv, ov);
+    PROF_MARK(PROF_KIN);
+    prps_mass_matrix_v(ov, Iv, mv, Av);
+    PROF_MARK(PROF_MATRIX);
+    ldl12_v(Av, invdv, &bad);
+    PROF_MARK(PROF_FACTOR);
+    for (int l = 0; l < W_; ++l) {
+        int st = bad[l] ? ST_SINGULAR_MASS : ST_OK;
+        if (!st) {
+            for (int i = 0; i < PRPS_KIN_NOUT; ++i) o[i] = ov[i][l];
+            if (ts->deploying)
+                for (int i = 0; i < NQ * NQ; ++i) A[i] = Av[i][l];
+            for (int i = 0; i < NQ; ++i) invd[i] = invdv[i][l];
+            st = loads_stage(c, ts, x + l * NX, o, &ms[l], A, invd, moment, force);
+        }
+        if (st) { /* the lane's right side is computed anyway, then discarded */
+            for (int i = 0; i < 9; ++i) moment[i] = force[i] = 0.0;
+        }
+        status[l] = st;
+        for (int i = 0; i < 9; ++i) {
+            momv[i][l] = moment[i];
+            forv[i][l] = force[i];
+        }
+    }
+    PROF_MARK(PROF_LOADS);
+    prps_generalized_forces_v(ov, momv, forv, bv);
+    ldl12_solve_v(Av, invdv, bv);
+    for (int l = 0; l < W_; ++l) {
+        double *d = dx + l * NX;
+        for (int i = 0; i < NQ; ++i) {
+            d[i] = ov[PRPS_OFF_QDOT + i][l];
+            d[NQ + i] = bv[i][l];
+        }
+    }
+    PROF_MARK(PROF_SOLVE);
+}
+#endif
 
 /* ---- batch driver ------------------------------------------------------------------------ */
 typedef struct {
@@ -832,16 +965,18 @@ typedef struct {
 
 static void run_chunk(chunk *ch)
 {
-    long bad = 0;
-    for (long i = 0; i < ch->n; ++i) {
-        double *d = ch->dx + i * NX;
-        int st = eval_one(ch->c, ch->ts, ch->x + i * NX, d);
-        ch->status[i] = st;
-        if (st) {
+    long bad = 0, i = 0;
+#ifdef PRPS_VD
+    for (; i + PRPS_W <= ch->n; i += PRPS_W)
+        eval_block(ch->c, ch->ts, ch->x + i * NX, ch->dx + i * NX, ch->status + i);
+#endif
+    for (; i < ch->n; ++i) ch->status[i] = eval_one(ch->c, ch->ts, ch->x + i * NX, ch->dx + i * NX);
+    for (i = 0; i < ch->n; ++i)
+        if (ch->status[i]) {
+            double *d = ch->dx + i * NX;
             bad++;
             for (int j = 0; j < NX; ++j) d[j] = NAN;
         }
-    }
     ch->bad = bad;
 }
 
