@@ -222,8 +222,9 @@ def flops() -> dict:
     kernel and Eq. 3's matrix and generalized forces) plus the LDL^T's operation count."""
     gen = ROOT / "src" / "prps_generated"
     kin = gen.joinpath("kinematics.c").read_text()
-    kin = kin[kin.index("for (long i"):]
+    kin = kin[kin.index("for (long i"):kin.index("#ifdef PRPS_VD")]  # the one-state kernel
     kane = gen.joinpath("kane.c").read_text()
+    kane = kane[:kane.index("#ifdef PRPS_VD")]
     i = kane.index("void prps_generalized_forces")
     n = 12
     ldl = n**3 // 3 + 2 * n * n  # factor (n^3/3) and two triangular solves (2 n^2)

@@ -383,14 +383,44 @@ static double interp(double x, const double *xp, const double *fp, long n)
     return r;
 }
 
+/* interp of two tables on the same abscissae (one search): the same results as two calls. */
+static void interp2(double x, const double *xp, const double *fa, const double *fb, long n,
+                    double *ra, double *rb)
+{
+    if (x != x || x < xp[0] || x >= xp[n - 1]) {
+        *ra = interp(x, xp, fa, n);
+        *rb = interp(x, xp, fb, n);
+        return;
+    }
+    long lo = 0, hi = n - 1; /* xp[lo] <= x < xp[hi] */
+    while (hi - lo > 1) {
+        long mid = (lo + hi) / 2;
+        if (x < xp[mid]) hi = mid; else lo = mid;
+    }
+    const double *f[2] = {fa, fb};
+    double *r[2] = {ra, rb};
+    for (int k = 0; k < 2; ++k) {
+        const double *fp = f[k];
+        long j = lo;
+        if (xp[j] == x) {
+            *r[k] = fp[j];
+            continue;
+        }
+        double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
+        double v = slope * (x - xp[j]) + fp[j];
+        if (v != v) {
+            v = slope * (x - xp[j + 1]) + fp[j + 1];
+            if (v != v && fp[j] == fp[j + 1]) v = fp[j];
+        }
+        *r[k] = v;
+    }
+}
+
 static void wind(const prps_ctx *c, double h, double w[3])
 {
     long n = c->F[F_WIND_N];
     double e = 0.0, no = 0.0;
-    if (n > 0) {
-        e = interp(h, c->wind, c->wind + n, n);
-        no = interp(h, c->wind, c->wind + 2 * n, n);
-    }
+    if (n > 0) interp2(h, c->wind, c->wind + n, c->wind + 2 * n, n, &e, &no);
     double cs = c->P[P_WIND_C], sn = c->P[P_WIND_S];
     w[0] = 0.0;
     w[1] = e * cs - no * sn;
@@ -923,7 +953,18 @@ static void eval_block(const prps_ctx *c, const tstate *ts, const double *x, dou
     for (int l = 0; l < W_; ++l) {
         int st = bad[l] ? ST_SINGULAR_MASS : ST_OK;
         if (!st) {
-            for (int i = 0; i < PRPS_KIN_NOUT; ++i) o[i] = ov[i][l];
+            /* the parts of the kernel's output that loads_stage reads (keep in step with it; the
+               tests compare every lane with its one-state evaluation, bit for bit) */
+            static const int part[][2] = {{PRPS_OFF_C_NB, 27}, {PRPS_OFF_POINTS, 15},
+                                          {PRPS_OFF_OMEGA, 9}, {PRPS_OFF_ALPHA_R, 9},
+                                          {PRPS_OFF_V, 9}, {PRPS_OFF_A_R, 9}};
+            for (int k = 0; k < 6; ++k)
+                for (int i = part[k][0]; i < part[k][0] + part[k][1]; ++i) o[i] = ov[i][l];
+            for (int j = 0; j < 3; ++j) /* Gamma_3 in Omega */
+                for (int i = 0; i < 3; ++i) {
+                    int k = PRPS_OFF_OMEGA_P + (6 + j) * NQ + 5 + i;
+                    o[k] = ov[k][l];
+                }
             if (ts->deploying)
                 for (int i = 0; i < NQ * NQ; ++i) A[i] = Av[i][l];
             for (int i = 0; i < NQ; ++i) invd[i] = invdv[i][l];
