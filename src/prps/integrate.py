@@ -252,18 +252,31 @@ def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
             h = min(dt, stop - t)
             if stop - (t + h) < 1e-9 * dt:
                 h = stop - t
-            k2 = f(t + h / 2, Xa + h / 2 * K)
-            k3 = f(t + h / 2, Xa + h / 2 * k2)
+            # the classical stages; the sum K + 2 k2 + 2 k3 + k4 accumulated in place
+            k2 = f(t + h / 2, Xa + (h / 2) * K)
+            acc = k2 * 2.0
+            acc += K
+            k3 = f(t + h / 2, Xa + (h / 2) * k2)
+            acc += 2.0 * k3
             k4 = f(t + h, Xa + h * k3)
-            X1 = Xa + h / 6 * (K + 2 * k2 + 2 * k3 + k4)
+            acc += k4
+            acc *= h / 6
+            X1 = acc
+            X1 += Xa
             t1 = stop if h == stop - t else t + h
-            bad = ~np.all(np.isfinite(X1), axis=1)
-            K1 = np.zeros_like(X1)
-            good = ~bad
-            if good.any():
-                K1[good] = f(t1, X1[good])
+            finite = np.isfinite(X1).all(axis=1)
             calls += 4
             steps += 1
+            if finite.all():
+                K1 = f(t1, X1)
+                bad = None
+                good = finite
+            else:
+                bad = ~finite
+                good = finite
+                K1 = np.zeros_like(X1)
+                if good.any():
+                    K1[good] = f(t1, X1[good])
             land = good & (Xa[:, ground] > 0) & (X1[:, ground] <= 0)
             if land.any():
                 lo, hi = np.zeros(land.sum()), np.ones(land.sum())
@@ -278,11 +291,15 @@ def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
                 xe = _hermite(0.0, x0s, f0s, h, x1s, f1s, (s * h)[:, None])
                 idx = active[land]
                 t_out[idx], X[idx], status[idx] = t + s * h, xe, "event"
-            if bad.any():
+            if bad is not None:
                 idx = active[bad]
                 t_out[idx], X[idx], status[idx] = t, Xa[bad], "failed"
-            keep = good & ~land
-            X[active[keep]] = X1[keep]
-            active, Xa, K = active[keep], X1[keep], K1[keep]
+            if bad is None and not land.any():  # nobody ended: no copies
+                Xa, K = X1, K1
+            else:
+                keep = good & ~land
+                X[active[keep]] = X1[keep]
+                active, Xa, K = active[keep], X1[keep], K1[keep]
             t = t1
+    X[active] = Xa  # the trajectories still going at t_end
     return BatchSolution(t_out, X, status, steps, calls, time.perf_counter() - start)
