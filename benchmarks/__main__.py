@@ -119,6 +119,12 @@ def batched(seconds: float, sizes) -> dict:
         for n in sizes:
             X = state(m, n=n)
             out[f"{b}_batch_{n}"] = rate(lambda m=m, X=X: m.rhs(20.0, X), seconds) * n
+        if b == "c" and m._fast is not None:  # one core's share: the rate without the other
+            from prps import fastrhs
+
+            one = fastrhs.FastRhs(m, threads=1)
+            X = state(m, n=max(sizes))
+            out[f"c_batch_{max(sizes)}_one_thread"] = rate(lambda: one(20.0, X), seconds) * max(sizes)
     return out
 
 
@@ -320,8 +326,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
     a = ap.parse_args(argv)
     sec = 0.05 if a.quick else 1.0
+    t_start = time.perf_counter()
     res = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                       "cpus": os.cpu_count(), "c_compiler": kinematics._compiler()},
+                       "cpus": os.cpu_count(), "c_compiler": kinematics._compiler(),
+                       "loadavg_1min_at_start": os.getloadavg()[0]},
            "single_state_evals_per_s": single_state(sec),
            "batched_state_evals_per_s": batched(sec, (1, 16) if a.quick else (1, 16, 256, 4096)),
            "end_to_end": end_to_end_run((0.01, 0.005, 0.0025), a.quick),
@@ -330,6 +338,8 @@ def main(argv=None) -> int:
            "flops_per_evaluation": flops(),
            "breakdown_single_state": breakdown(),
            "breakdown_c_per_state": breakdown_c(a.quick)}
+    res["machine"]["loadavg_1min_at_end"] = os.getloadavg()[0]
+    res["machine"]["bench_wall_s"] = time.perf_counter() - t_start
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
     print(table(res))
     return 0
@@ -356,11 +366,16 @@ def table(res: dict) -> str:
         lines.append(f"  full physics, single state, {b}: {min(us):.3g}-{max(us):.3g} us "
                      f"(target < {target:g} us)")
     bt = res["batched_state_evals_per_s"]
-    big = max((int(k.rsplit("_", 1)[1]), v) for k, v in bt.items() if k.startswith("c_batch_"))
+    big = max((int(k.rsplit("_", 1)[1]), v) for k, v in bt.items()
+              if k.startswith("c_batch_") and k[8:].isdigit())
     line = f"  c batch {big[0]}: {big[1] / 1e6:.3g} M/s (target 2 M/s)"
     if isinstance(s.get("pydy_cython"), float):
         line += f"; {big[1] / s['pydy_cython']:.3g}x PyDy-Cython single-state (target 20x)"
     lines.append(line)
+    one = bt.get(f"c_batch_{big[0]}_one_thread")
+    if one:
+        lines.append(f"  c batch {big[0]} on one thread: {one / 1e6:.3g} M/s ({big[1] / one:.2f}x "
+                     "from the second thread)")
     e = res["end_to_end"]
     lines.append(f"  end-to-end wall (c): {e['wall_s_c']:.3g} s (target < 1.5 s)")
     conv = e.get("convergence_vs_DOP853_rtol1e-10", {})
