@@ -994,6 +994,12 @@ static void eval_block(const prps_ctx *c, const tstate *ts, const double *x, dou
 #endif
 
 /* ---- batch driver ------------------------------------------------------------------------ */
+/* The threads share the batch dynamically: each takes the next PRPS_GRAB states from a shared
+   counter until none are left, so a core that the host slows down (these machines are shared)
+   does less of the work instead of holding the others up. Which thread evaluates a state does
+   not change its result (the lanes of a vector are independent and equal the one-state code). */
+#define PRPS_GRAB 32 /* a multiple of PRPS_W */
+
 typedef struct {
     const prps_ctx *c;
     const tstate *ts;
@@ -1001,29 +1007,27 @@ typedef struct {
     double *dx;
     int *status;
     long n;
-    long bad;
-} chunk;
+    long next; /* the first state no thread has taken (atomic) */
+} batch;
 
-static void run_chunk(chunk *ch)
+static void run_range(const batch *bt, long i0, long i1)
 {
-    long bad = 0, i = 0;
+    long i = i0;
 #ifdef PRPS_VD
-    for (; i + PRPS_W <= ch->n; i += PRPS_W)
-        eval_block(ch->c, ch->ts, ch->x + i * NX, ch->dx + i * NX, ch->status + i);
+    for (; i + PRPS_W <= i1; i += PRPS_W)
+        eval_block(bt->c, bt->ts, bt->x + i * NX, bt->dx + i * NX, bt->status + i);
 #endif
-    for (; i < ch->n; ++i) ch->status[i] = eval_one(ch->c, ch->ts, ch->x + i * NX, ch->dx + i * NX);
-    for (i = 0; i < ch->n; ++i)
-        if (ch->status[i]) {
-            double *d = ch->dx + i * NX;
-            bad++;
-            for (int j = 0; j < NX; ++j) d[j] = NAN;
-        }
-    ch->bad = bad;
+    for (; i < i1; ++i) bt->status[i] = eval_one(bt->c, bt->ts, bt->x + i * NX, bt->dx + i * NX);
 }
 
-static void *run_chunk_thread(void *arg)
+static void *run_batch(void *arg)
 {
-    run_chunk((chunk *)arg);
+    batch *bt = (batch *)arg;
+    for (;;) {
+        long i0 = __atomic_fetch_add(&bt->next, PRPS_GRAB, __ATOMIC_RELAXED);
+        if (i0 >= bt->n) break;
+        run_range(bt, i0, i0 + PRPS_GRAB < bt->n ? i0 + PRPS_GRAB : bt->n);
+    }
     return NULL;
 }
 
@@ -1059,29 +1063,19 @@ long prps_rhs_eval(const prps_ctx *c, long n, double t, const double *x, double 
     long nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
     if (nt > n / PRPS_MIN_CHUNK) nt = n / PRPS_MIN_CHUNK;
     if (nt < 1) nt = 1;
-    chunk ch[PRPS_MAX_THREADS];
+    batch bt = {c, &ts, x, dx, status, n, 0};
     pthread_t th[PRPS_MAX_THREADS];
     int started[PRPS_MAX_THREADS];
-    long per = n / nt, rem = n % nt, start = 0;
-    for (long k = 0; k < nt; ++k) {
-        long m = per + (k < rem ? 1 : 0);
-        ch[k].c = c;
-        ch[k].ts = &ts;
-        ch[k].x = x + start * NX;
-        ch[k].dx = dx + start * NX;
-        ch[k].status = status + start;
-        ch[k].n = m;
-        ch[k].bad = 0;
-        start += m;
-    }
+    for (long k = 1; k < nt; ++k) started[k] = pthread_create(&th[k], NULL, run_batch, &bt) == 0;
+    run_batch(&bt); /* the caller's thread takes its share too (all of it, if none started) */
     for (long k = 1; k < nt; ++k)
-        started[k] = pthread_create(&th[k], NULL, run_chunk_thread, &ch[k]) == 0;
-    run_chunk(&ch[0]);
-    long bad = ch[0].bad;
-    for (long k = 1; k < nt; ++k) {
         if (started[k]) pthread_join(th[k], NULL);
-        else run_chunk(&ch[k]); /* no thread: do it here */
-        bad += ch[k].bad;
-    }
+    long bad = 0;
+    for (long i = 0; i < n; ++i)
+        if (status[i]) {
+            double *d = dx + i * NX;
+            bad++;
+            for (int j = 0; j < NX; ++j) d[j] = NAN;
+        }
     return bad;
 }
