@@ -147,3 +147,24 @@ def test_montecarlo_command_writes_table_statistics_and_figures(tmp_path):
     r = subprocess.run([sys.executable, "-m", "prps", "montecarlo", "end_to_end", "--runs", "2"],
                        env=ENV, cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and "has no [dispersions] table" in r.stderr
+
+
+def test_a_dask_worker_that_cannot_import_prps_is_one_line(tmp_path, monkeypatch, capsys):
+    """A scheduler whose workers lack prps: one line naming the scheduler and the module, exit
+    2, no traceback. (The workers here are threads of this process, so the missing module is
+    simulated: the batch function raises what unpickling it on a worker without prps raises.)"""
+    distributed = pytest.importorskip("dask.distributed")
+    from prps import cli, montecarlo
+
+    def no_prps(job):
+        raise ModuleNotFoundError("No module named 'prps'", name="prps")
+
+    monkeypatch.setattr(montecarlo, "run_batch", no_prps)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        code = cli.main(["montecarlo", str(small_case(tmp_path)), "--runs", "2", "--quiet",
+                         "-o", str(tmp_path / "out"), "--scheduler", cluster.scheduler_address])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and err.startswith("error: Dask scheduler ")
+    assert "cannot import prps" in err and "Traceback" not in err

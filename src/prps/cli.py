@@ -250,6 +250,13 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as e:  # e.g. an atmosphere table's own check
         print(f"error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
+    except RuntimeError as e:  # prps.montecarlo.EngineError: the Dask engine failed
+        from prps.montecarlo import EngineError
+
+        if not isinstance(e, EngineError):
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -91,6 +91,11 @@ def _fmt(v: Any) -> str:
     return repr(float(v)) if isinstance(v, float) else str(v)
 
 
+class EngineError(RuntimeError):
+    """The execution engine (a Dask scheduler, a process pool) failed; the rows finished before
+    are in runs.csv, and ``--resume`` continues from them."""
+
+
 @dataclass
 class Study:
     """A dispersion study of ``case``: ``runs`` runs from ``seed``, written into ``outdir``."""
@@ -200,9 +205,20 @@ class Study:
             from dask.distributed import Client
             from dask.distributed import as_completed as dask_completed
 
-            with Client(self.scheduler) as client:
-                for fut in dask_completed(client.map(run_batch, jobs, pure=False)):
-                    yield fut.result()
+            try:
+                with Client(self.scheduler, timeout=30) as client:
+                    for fut in dask_completed(client.map(run_batch, jobs, pure=False)):
+                        yield fut.result()
+            except (CaseError, EngineError):
+                raise
+            except ImportError as e:  # a worker without prps (or without what a run needs)
+                raise EngineError(f"Dask scheduler {self.scheduler}: a worker cannot import "
+                                  f"{getattr(e, 'name', None) or e} (install prps where the "
+                                  "workers run); finished rows are kept, --resume goes on") from e
+            except Exception as e:  # connection, serialization, a worker's own failure
+                msg = " ".join(str(e).split()) or type(e).__name__
+                raise EngineError(f"Dask scheduler {self.scheduler}: {type(e).__name__}: {msg}; "
+                                  "finished rows are kept, --resume goes on") from e
         elif self.workers <= 1:
             yield from map(run_batch, jobs)
         else:
