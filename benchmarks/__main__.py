@@ -248,10 +248,10 @@ def flops() -> dict:
         pass
     if mhz:
         # the hardware's double-precision ceiling: 2 FMA units x 8 lanes (AVX-512) x 2 flops;
-        # scalar code (one double per instruction, two arithmetic ports): 2 flops per cycle
+        # the code as compiled (SSE2, no FMA: 2 lanes x 2 arithmetic ports): 4 flops per cycle
         out["cpu_mhz"] = mhz
         out["peak_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 32
-        out["scalar_ceiling_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 2
+        out["sse2_ceiling_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 4
     return out
 
 
@@ -386,11 +386,11 @@ def table(res: dict) -> str:
     lines.append(f"  {mt['trajectories']} trajectories in one batch: {mt['wall_s']:.3g} s "
                  "(target < 30 s for 1000)")
     fl = res["flops_per_evaluation"]
-    if "scalar_ceiling_gflops_all_cores" in fl:
+    if "sse2_ceiling_gflops_all_cores" in fl:
         g = fl["total"] * big[1] / 1e9
-        lines.append(f"  c batch {big[0]}: {g:.3g} GFLOP/s = {g / fl['scalar_ceiling_gflops_all_cores']:.0%}"
-                     f" of the scalar-code ceiling, {g / fl['peak_gflops_all_cores']:.1%} of the "
-                     "SIMD peak")
+        lines.append(f"  c batch {big[0]}: {g:.3g} GFLOP/s = {g / fl['sse2_ceiling_gflops_all_cores']:.0%}"
+                     f" of the SSE2 ceiling (as compiled), {g / fl['peak_gflops_all_cores']:.1%} of "
+                     "the AVX-512 FMA peak")
     return "\n".join(lines)
 
 

@@ -181,7 +181,7 @@ class VectorCPrinter(C99CodePrinter):
         raise NotImplementedError(f"no vector form for the power {expr}")
 
 
-def vector_value(printer: "VectorCPrinter", expr: sp.Expr) -> str:
+def vector_value(printer: VectorCPrinter, expr: sp.Expr) -> str:
     """An expression as a vector: constants (0, 1, ...) broadcast from zero_, exactly."""
     if expr == 0:
         return "zero_"
@@ -227,14 +227,8 @@ class CEmitter:
         lines.append(f"{ind}const double *q = qa + i * q_stride, *u = ua + i * u_stride, "
                      "*p = pa + i * p_stride;")
         lines.append(f"{ind}double *o = out + i * PRPS_KIN_NOUT;")
-        for arg, syms in src.arguments:
-            for k, s in enumerate(syms):
-                lines.append(f"{ind}const double {s.name} = {arg}[{k}];")
-        for s, e in src.prelude + src.temporaries:
-            lines.append(f"{ind}const double {s.name} = {self.c.doprint(e)};")
-        for sl in src.slots:
-            val = "0.0" if sl.expr == 0 else self.c.doprint(sl.expr)
-            lines.append(f"{ind}o[{sl.offset}] = {val};")
+        lines += self._body(src, ind, "double", self.c,
+                            lambda e: "0.0" if e == 0 else self.c.doprint(e))
         lines += ["    }", "}", ""]
         lines += ["#ifdef PRPS_VD", "/* prps_kinematics on PRPS_W states at once: q[12], u[12], "
                   "p[7], o[PRPS_KIN_NOUT] hold one", "   vector of PRPS_W lanes (states) per "
@@ -242,16 +236,22 @@ class CEmitter:
         lines += vector_helpers()
         lines += ["", "void prps_kinematics_v(const PRPS_VD *q, const PRPS_VD *u, const PRPS_VD *p, "
                   "PRPS_VD *o)", "{", "    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
-        ind = " " * 4
-        for arg, syms in src.arguments:
-            for k, s_ in enumerate(syms):
-                lines.append(f"{ind}const PRPS_VD {s_.name} = {arg}[{k}];")
-        for s_, e in src.prelude + src.temporaries:
-            lines.append(f"{ind}const PRPS_VD {s_.name} = {self.v.doprint(e)};")
-        for sl in src.slots:
-            lines.append(f"{ind}o[{sl.offset}] = {vector_value(self.v, sl.expr)};")
+        lines += self._body(src, " " * 4, "PRPS_VD", self.v, lambda e: vector_value(self.v, e))
         lines += ["}", "#endif", ""]
         return "\n".join(lines)
+
+    @staticmethod
+    def _body(src: KernelSource, ind: str, ctype: str, printer, value) -> list[str]:
+        """Argument reads, the CSE temporaries and the output stores, in ``ctype``."""
+        lines = []
+        for arg, syms in src.arguments:
+            for k, s in enumerate(syms):
+                lines.append(f"{ind}const {ctype} {s.name} = {arg}[{k}];")
+        for s, e in src.prelude + src.temporaries:
+            lines.append(f"{ind}const {ctype} {s.name} = {printer.doprint(e)};")
+        for sl in src.slots:
+            lines.append(f"{ind}o[{sl.offset}] = {value(sl.expr)};")
+        return lines
 
 
 def _structural(src: KernelSource, name: str, label: str) -> tuple[sp.Matrix, list[str]]:

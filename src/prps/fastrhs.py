@@ -134,8 +134,8 @@ def _python_includes() -> list[str] | None:
 
 def extension_source(src: str | None = None) -> str:
     """The extension's translation unit: Python.h and NumPy first, :func:`source`, the module."""
-    head = ["/* prps.fastrhs extension for Python %s, NumPy %s */" % (
-                sys.version.split()[0], np.__version__),
+    head = [f"/* prps.fastrhs extension for Python {sys.version.split()[0]}, "
+            f"NumPy {np.__version__} */",
             "#define PY_SSIZE_T_CLEAN", "#include <Python.h>",
             "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION", "#include <numpy/arrayobject.h>",
             "#define PRPS_PYTHON 1"]
