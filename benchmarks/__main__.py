@@ -266,7 +266,22 @@ def breakdown() -> dict:
     loads = m._loads(t, x, kin, ms)
     _, _, _, terms = m.evaluate(t, x)
     us = lambda f: 1e6 / rate(f, 0.3)  # noqa: E731
-    return {"mass_state_us": us(lambda: m.mass_state(t, x)),
+    # the profile: how many Python-level and NumPy calls one evaluation makes, and where
+    import cProfile
+    import pstats
+
+    reps = 50
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(reps):
+        m.rhs(t, x)
+    prof.disable()
+    st = pstats.Stats(prof)
+    calls = sum(v[1] for v in st.stats.values()) / reps  # v = (cc, nc, tt, ct, callers)
+    top = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:8]
+    own = {f"{k[2]} ({Path(k[0]).name}:{k[1]})": round(v[2] / reps * 1e6, 1) for k, v in top}
+    return {"calls_per_evaluation": calls, "top_own_time_us_per_evaluation": own,
+            "mass_state_us": us(lambda: m.mass_state(t, x)),
             "kinematics_kernel_us": us(lambda: m._kinematics(x[:12], x[12:], ms.p)),
             "loads_us": us(lambda: m._loads(t, x, kin, ms)),
             "assembly_us": us(lambda: (terms.lhs(), terms.rhs())),
@@ -365,6 +380,10 @@ def table(res: dict) -> str:
         us = [1e6 / v for k, v in s.items() if k.startswith("prps_full_") and k.endswith(f"_{b}")]
         lines.append(f"  full physics, single state, {b}: {min(us):.3g}-{max(us):.3g} us "
                      f"(target < {target:g} us)")
+    bd = res.get("breakdown_single_state", {})
+    if "calls_per_evaluation" in bd:
+        lines.append(f"  numpy: {bd['calls_per_evaluation']:.0f} Python and NumPy calls per evaluation "
+                     f"({60e3 / bd['calls_per_evaluation']:.0f} ns each would fit in 60 us)")
     bt = res["batched_state_evals_per_s"]
     big = max((int(k.rsplit("_", 1)[1]), v) for k, v in bt.items()
               if k.startswith("c_batch_") and k[8:].isdigit())
