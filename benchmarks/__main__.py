@@ -74,7 +74,14 @@ def state(model, seed=0, n=None):
     return x
 
 
+ROUNDS = 7  # interleaved rounds of the bare-system comparison
+
+
 def single_state(seconds: float) -> dict:
+    """Single-state evaluations per second. The bare system's four ways (usual, PyDy, prps numpy
+    and c) are timed in ROUNDS interleaved rounds: the rates are the medians over the rounds and
+    each ratio the median of the rounds' ratios, so that a slow spell of this shared machine
+    falls on all four alike."""
     out: dict = {}
     bp = bare_parameters()
     from benchmarks.baselines.model import PARAM_NAMES
@@ -84,11 +91,12 @@ def single_state(seconds: float) -> dict:
     x = state(bare["numpy"])
     q, u = x[:12], x[12:]
     ref = bare["numpy"].rhs(0.0, x)[12:]
+    fns = {}
     try:
         from benchmarks.baselines.usual import make_usual
 
         usual = make_usual()
-        out["usual_sympy_lambdify"] = rate(lambda: usual(q, u, pvec), seconds)
+        fns["usual_sympy_lambdify"] = lambda: usual(q, u, pvec)
         out["usual_max_rel_diff"] = float(np.abs(usual(q, u, pvec) - ref).max() / np.abs(ref).max())
     except ImportError as e:
         out["usual_sympy_lambdify"] = f"unavailable: {e}"
@@ -96,12 +104,23 @@ def single_state(seconds: float) -> dict:
         from benchmarks.baselines.pydy_cython import make_pydy
 
         pydy = make_pydy()
-        out["pydy_cython"] = rate(lambda: pydy(q, u, pvec), seconds)
+        fns["pydy_cython"] = lambda: pydy(q, u, pvec)
         out["pydy_max_rel_diff"] = float(np.abs(pydy(q, u, pvec) - ref).max() / np.abs(ref).max())
     except ImportError as e:
         out["pydy_cython"] = f"unavailable: {e}"
     for b, m in bare.items():
-        out[f"prps_bare_{b}"] = rate(lambda m=m: m.rhs(0.0, x), seconds)
+        fns[f"prps_bare_{b}"] = lambda m=m: m.rhs(0.0, x)
+    rounds: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(ROUNDS):
+        for k, fn in fns.items():
+            rounds[k].append(rate(fn, seconds / ROUNDS, repeats=1))
+    for k, r in rounds.items():
+        out[k] = float(statistics.median(r))
+    for base in ("pydy_cython", "usual_sympy_lambdify"):
+        if base in rounds:
+            for b in bare:
+                out[f"ratio_bare_{b}_over_{base}"] = float(statistics.median(
+                    a / c for a, c in zip(rounds[f"prps_bare_{b}"], rounds[base], strict=True)))
     for name, t in (("validation_ibrahim_engdahl", 5.0), ("end_to_end", 20.0), ("end_to_end", 1.5)):
         case = prps.load_case(CASES / f"{name}.toml")
         for b in ("numpy", "c"):
@@ -371,11 +390,12 @@ def table(res: dict) -> str:
                 lines.append(f"  {k:<48} {v!s:>14}")
     s = res["single_state_evals_per_s"]
     lines.append("\nagainst the targets (same run)")
-    if isinstance(s.get("pydy_cython"), float) and isinstance(s.get("usual_sympy_lambdify"), float):
+    if "ratio_bare_c_over_pydy_cython" in s and "ratio_bare_c_over_usual_sympy_lambdify" in s:
         for b in ("numpy", "c"):
-            lines.append(f"  prps bare {b} / PyDy-Cython: {s[f'prps_bare_{b}'] / s['pydy_cython']:.3g}"
-                         f" (target 4); / usual: {s[f'prps_bare_{b}'] / s['usual_sympy_lambdify']:.3g}"
-                         " (target 100)")
+            lines.append(f"  prps bare {b} / PyDy-Cython: {s[f'ratio_bare_{b}_over_pydy_cython']:.3g}"
+                         f" (target 4); / usual: "
+                         f"{s[f'ratio_bare_{b}_over_usual_sympy_lambdify']:.3g} (target 100); "
+                         f"medians of {ROUNDS} interleaved rounds")
     for b, target in (("c", 30.0), ("numpy", 60.0)):
         us = [1e6 / v for k, v in s.items() if k.startswith("prps_full_") and k.endswith(f"_{b}")]
         lines.append(f"  full physics, single state, {b}: {min(us):.3g}-{max(us):.3g} us "
