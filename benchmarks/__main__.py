@@ -323,14 +323,8 @@ def breakdown_c(quick: bool) -> dict:
                                      fastrhs._FLAGS + ["-DPRPS_PROFILE"])
     if path is None:
         return {"_": "no C compiler"}
-    lib = ctypes.CDLL(str(path))
-    vp = ctypes.c_void_p
-    lib.prps_rhs_new.argtypes = [vp] * 5
-    lib.prps_rhs_new.restype = vp
-    lib.prps_rhs_eval.argtypes = [vp, ctypes.c_long, ctypes.c_double, vp, vp, vp, ctypes.c_int]
-    lib.prps_rhs_eval.restype = ctypes.c_long
-    lib.prps_rhs_profile.argtypes = [vp]
-    lib.prps_rhs_free.argtypes = [vp]
+    lib = fastrhs.bind(ctypes.CDLL(str(path)))
+    lib.prps_rhs_profile.argtypes = [ctypes.c_void_p]
     m = prps.Model(prps.load_case(CASES / "end_to_end.toml"))
     arrays = fastrhs._pack(m)
     ctx = lib.prps_rhs_new(*(a.ctypes.data for a in arrays))

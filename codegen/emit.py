@@ -254,9 +254,10 @@ class CEmitter:
         return lines
 
 
-def _structural(src: KernelSource, name: str, label: str) -> tuple[sp.Matrix, list[str]]:
+def _structural(src: KernelSource, name: str, label: str
+                ) -> tuple[sp.Matrix, list[tuple[sp.Symbol, str]]]:
     """Output ``name`` as a matrix of symbols where the kernel's entry is not a constant (the
-    constants, 0 above all, stay numbers), and the C lines that read the symbols from ``o``."""
+    constants, 0 above all, stay numbers), and where each symbol is read from ``o``."""
     rows, cols = src.shapes[name]
     m = sp.zeros(rows, cols)
     reads = []
@@ -266,7 +267,7 @@ def _structural(src: KernelSource, name: str, label: str) -> tuple[sp.Matrix, li
         elif sl.name == name:
             i, j = sl.index
             m[i, j] = sp.Symbol(f"{label}{i}_{j}")
-            reads.append(f"const double {label}{i}_{j} = o[{sl.offset}];")
+            reads.append((m[i, j], f"o[{sl.offset}]"))
     return m, reads
 
 
@@ -277,79 +278,67 @@ def assembly_c(src: KernelSource) -> str:
     ``prps_mass_matrix``: A = Omega^T [I] Omega + V^T [m] V (12 x 12, both triangles) from the
     bodies' inertia matrices (each 3 x 3 row-major; the lower triangle is read: they are
     symmetric) and masses. ``prps_generalized_forces``: b = Omega^T M + V^T F from the per-body
-    moment and force columns of Eq. 3's right side (9 each).
+    moment and force columns of Eq. 3's right side (9 each). Each is printed for double and,
+    under ``#ifdef PRPS_VD``, for the vector type (``_v``), from one CSE.
     """
     Om, om_reads = _structural(src, "Omega", "Om")
     V, v_reads = _structural(src, "V", "V")
     nb, n = Om.rows // 3, Om.cols
     A = sp.zeros(n, n)
     b = sp.zeros(n, 1)
-    inertia_reads, mass_reads, mf_reads = [], [], []
+    im_reads, mf_reads = [], []
     for k in range(nb):
         I = sp.zeros(3, 3)
         for i in range(3):
             for j in range(i + 1):
                 I[i, j] = I[j, i] = sp.Symbol(f"I{k}_{i}{j}")
-                inertia_reads.append(f"const double I{k}_{i}{j} = inertia[{9 * k + 3 * i + j}];")
+                im_reads.append((I[i, j], f"inertia[{9 * k + 3 * i + j}]"))
         mk = sp.Symbol(f"m{k}")
-        mass_reads.append(f"const double m{k} = mass[{k}];")
+        im_reads.append((mk, f"mass[{k}]"))
         Ok, Vk = Om[3 * k:3 * k + 3, :], V[3 * k:3 * k + 3, :]
         A += Ok.T * (I * Ok) + Vk.T * (mk * Vk)
         Mk = sp.Matrix([sp.Symbol(f"M{3 * k + i}") for i in range(3)])
         Fk = sp.Matrix([sp.Symbol(f"F{3 * k + i}") for i in range(3)])
         b += Ok.T * Mk + Vk.T * Fk
-        for i in range(3):
-            mf_reads.append(f"const double M{3 * k + i} = moment[{3 * k + i}], "
-                            f"F{3 * k + i} = force[{3 * k + i}];")
-    def body(exprs, reads, prefix, printer, ctype):
-        tmp, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(prefix), order="canonical")
-        used = set().union(*(e.free_symbols for e in exprs))
-        out = [f"    {r.replace('const double', 'const ' + ctype)}" for r in reads
-               if sp.Symbol(r.split()[2]) in used]
-        out += [f"    const {ctype} {t.name} = {printer.doprint(e)};" for t, e in tmp]
-        return out, reduced
-
-    lines = []
-    for printer, ctype, suffix, vec in ((C99CodePrinter(), "double", "", False),
-                                        (VectorCPrinter(), "PRPS_VD", "_v", True)):
-        lines += _assembly_functions(A, b, n, om_reads + v_reads, inertia_reads + mass_reads,
-                                     mf_reads, body, printer, ctype, suffix, vec)
-    return "\n".join(lines)
-
-
-def _assembly_functions(A, b, n, reads, im_reads, mf_reads, body, printer, ctype, suffix, vec):
-    """The two functions of :func:`assembly_c` for one element type (double, or PRPS_VD)."""
-    zero = "zero_" if vec else "0.0"
-
+        mf_reads += [(Mk[i], f"moment[{3 * k + i}]") for i in range(3)]
+        mf_reads += [(Fk[i], f"force[{3 * k + i}]") for i in range(3)]
     lower = [(i, j) for i in range(n) for j in range(i + 1)]
-    lines = ["#ifdef PRPS_VD", "/* The same on PRPS_W states at once: every argument one vector "
-             "per component. */"] if vec else []
-    lines += ["/* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, unrolled over the structural "
-              "non-zeros", "   of Omega and V: inertia[27] (3 x 3 per body, lower triangle read), "
-              "mass[3] -> A[144]. */",
-              f"void prps_mass_matrix{suffix}(const {ctype} *o, const {ctype} *inertia, "
-              f"const {ctype} *mass, {ctype} *A)", "{"]
-    if vec:
-        lines += ["    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
-    code, reduced = body([A[i, j] for i, j in lower], reads + im_reads, "a", printer, ctype)
-    lines += code
-    for (i, j), e in zip(lower, reduced, strict=True):
-        val = vector_value(printer, e) if vec else (printer.doprint(e) if e != 0 else zero)
-        lines.append(f"    A[{n * i + j}] = {val};" if i == j else
-                     f"    A[{n * i + j}] = A[{n * j + i}] = {val};")
-    lines += ["}", "", "/* Eq. 3's right side, Omega^T {M'} + V^T {F'}: moment[9] and force[9] "
-              "(3 per body) -> b[12]. */",
-              f"void prps_generalized_forces{suffix}(const {ctype} *o, const {ctype} *moment, "
-              f"const {ctype} *force, {ctype} *b)", "{"]
-    if vec:
-        lines += ["    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
-    code, reduced = body(list(b), reads + mf_reads, "g", printer, ctype)
-    lines += code
-    for i, e in enumerate(reduced):
-        val = vector_value(printer, e) if vec else (printer.doprint(e) if e != 0 else zero)
-        lines.append(f"    b[{i}] = {val};")
-    lines += ["}", "#endif", ""] if vec else ["}", ""]
-    return lines
+    functions = (  # name, comment, arguments, outputs (C lvalues), expressions, reads, CSE prefix
+        ("prps_mass_matrix",
+         ["/* Eq. 3's left side, Omega^T [I] Omega + V^T [m] V, unrolled over the structural "
+          "non-zeros", "   of Omega and V: inertia[27] (3 x 3 per body, lower triangle read), "
+          "mass[3] -> A[144]. */"], ("o", "inertia", "mass", "A"),
+         [f"A[{n * i + j}]" if i == j else f"A[{n * i + j}] = A[{n * j + i}]" for i, j in lower],
+         [A[i, j] for i, j in lower], om_reads + v_reads + im_reads, "a"),
+        ("prps_generalized_forces",
+         ["/* Eq. 3's right side, Omega^T {M'} + V^T {F'}: moment[9] and force[9] "
+          "(3 per body) -> b[12]. */"], ("o", "moment", "force", "b"),
+         [f"b[{i}]" for i in range(n)], list(b), om_reads + v_reads + mf_reads, "g"),
+    )
+    reduced = [sp.cse(exprs, symbols=sp.numbered_symbols(prefix), order="canonical")
+               for *_, exprs, _, prefix in functions]
+    scalar, vector = C99CodePrinter(), VectorCPrinter()
+    kinds = (("double", scalar, "", lambda e: "0.0" if e == 0 else scalar.doprint(e)),
+             ("PRPS_VD", vector, "_v", lambda e: vector_value(vector, e)))
+    lines = []
+    for ctype, printer, suffix, value in kinds:
+        if suffix:
+            lines += ["#ifdef PRPS_VD", "/* The same on PRPS_W states at once: every argument "
+                      "one vector per component. */"]
+        for (name, comment, args, outs, exprs, reads, _), (tmp, red) in zip(functions, reduced,
+                                                                             strict=True):
+            params = ", ".join(f"const {ctype} *{a}" for a in args[:-1]) + f", {ctype} *{args[-1]}"
+            lines += comment + [f"void {name}{suffix}({params})", "{"]
+            if suffix:
+                lines += ["    const PRPS_VD zero_ = {0};", "    (void)zero_;"]
+            used = set().union(*(e.free_symbols for e in exprs))
+            lines += [f"    const {ctype} {sym.name} = {at};" for sym, at in reads if sym in used]
+            lines += [f"    const {ctype} {t.name} = {printer.doprint(e)};" for t, e in tmp]
+            lines += [f"    {out} = {value(e)};" for out, e in zip(outs, red, strict=True)]
+            lines += ["}", ""]
+        if suffix:
+            lines[-1:] = ["#endif", ""]
+    return "\n".join(lines)
 
 
 def emit_layout(d: Derivation, src: KernelSource, digest: str) -> str:

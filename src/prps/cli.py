@@ -20,6 +20,7 @@ from prps import massprops
 from prps.case import CaseError, load_case
 from prps.jet import Jet
 from prps.model import Model
+from prps.montecarlo import EngineError
 from prps.progress import Progress
 from prps.simulation import simulate
 from prps.state import X_NAMES
@@ -250,11 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as e:  # e.g. an atmosphere table's own check
         print(f"error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-    except RuntimeError as e:  # prps.montecarlo.EngineError: the Dask engine failed
-        from prps.montecarlo import EngineError
-
-        if not isinstance(e, EngineError):
-            raise
+    except EngineError as e:  # the Dask engine failed (finished rows are kept)
         print(f"error: {e}", file=sys.stderr)
         return 2
 

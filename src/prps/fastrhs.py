@@ -34,7 +34,8 @@ from prps.atmosphere import ConstantAtmosphere, GridAtmosphere, TableAtmosphere
 from prps.kinematics import CompileError
 from prps_generated import layout
 
-__all__ = ["FastRhs", "NoCompilerError", "build_library", "fast_rhs", "source", "CompileError"]
+__all__ = ["FastRhs", "NoCompilerError", "bind", "build_library", "fast_rhs", "source",
+           "CompileError"]
 
 N_X = 2 * len(layout.Q_NAMES)
 _F8 = np.dtype(float)
@@ -61,6 +62,8 @@ P_LAYOUT = (
 F_LAYOUT = ("tension_only", "variable_parachute", "rho_varies", "schedule", "payload_aero",
             "parachute_aero", "wake", "atm_kind", "atm_n", "wind_n", "poly")
 _N_POLY = 12
+#: (ABI version, packed doubles, packed flags): what a compiled library must report
+_ABI = (1, sum(size for _, size in P_LAYOUT), len(F_LAYOUT) - 1 + _N_POLY)
 #: states per vector in the batch path (2: SSE2, every x86-64; the vector code's results equal
 #: the one-state code's bit for bit)
 VECTOR_WIDTH = 2
@@ -162,11 +165,26 @@ def _load_ext():
     spec = importlib.util.spec_from_file_location("_prps_rhs", str(path), loader=loader)
     mod = importlib.util.module_from_spec(spec)
     loader.exec_module(mod)
-    n_p = sum(size for _, size in P_LAYOUT)
-    if mod.abi() != (1, n_p, len(F_LAYOUT) - 1 + _N_POLY):
+    if mod.abi() != _ABI:
         raise RuntimeError(f"{path}: parameter layout differs from prps.fastrhs (stale library?)")
     _ext = mod
     return mod
+
+
+def bind(lib: ctypes.CDLL) -> ctypes.CDLL:
+    """Declare the C entry points of a compiled prps_rhs.c (any build of :func:`source`) to
+    ctypes, after checking its parameter layout; returns ``lib``."""
+    if (lib.prps_rhs_abi(), lib.prps_rhs_nparams(), lib.prps_rhs_nflags()) != _ABI:
+        raise RuntimeError(f"{lib._name}: parameter layout differs from prps.fastrhs (stale "
+                           "library?)")
+    vp = ctypes.c_void_p
+    lib.prps_rhs_new.argtypes = [vp, vp, vp, vp, vp]
+    lib.prps_rhs_new.restype = vp
+    lib.prps_rhs_free.argtypes = [vp]
+    lib.prps_rhs_free.restype = None
+    lib.prps_rhs_eval.argtypes = [vp, ctypes.c_long, ctypes.c_double, vp, vp, vp, ctypes.c_int]
+    lib.prps_rhs_eval.restype = ctypes.c_long
+    return lib
 
 
 def _load() -> ctypes.CDLL:
@@ -176,20 +194,8 @@ def _load() -> ctypes.CDLL:
     path = build_library()
     if path is None:
         raise NoCompilerError("prps.fastrhs: no C compiler found (set CC); use Model.rhs")
-    lib = ctypes.CDLL(str(path))
-    n_p = sum(size for _, size in P_LAYOUT)
-    n_f = len(F_LAYOUT) - 1 + _N_POLY
-    if (lib.prps_rhs_abi(), lib.prps_rhs_nparams(), lib.prps_rhs_nflags()) != (1, n_p, n_f):
-        raise RuntimeError(f"{path}: parameter layout differs from prps.fastrhs (stale library?)")
-    vp = ctypes.c_void_p
-    lib.prps_rhs_new.argtypes = [vp, vp, vp, vp, vp]
-    lib.prps_rhs_new.restype = vp
-    lib.prps_rhs_free.argtypes = [vp]
-    lib.prps_rhs_free.restype = None
-    lib.prps_rhs_eval.argtypes = [vp, ctypes.c_long, ctypes.c_double, vp, vp, vp, ctypes.c_int]
-    lib.prps_rhs_eval.restype = ctypes.c_long
-    _lib = lib
-    return lib
+    _lib = bind(ctypes.CDLL(str(path)))
+    return _lib
 
 
 def _default_threads() -> int:
@@ -233,7 +239,7 @@ class _CtypesRhs:
             return out
         status = np.empty(n, dtype=np.intc)
         if self._eval(self._ctx, n, t, x.ctypes.data, out.ctypes.data,
-                      status.ctypes.data, self.threads if n >= 64 else 1):
+                      status.ctypes.data, self.threads):
             self._failed(status)
         return out
 

@@ -264,16 +264,13 @@ def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
             X1 = acc
             X1 += Xa
             t1 = stop if h == stop - t else t + h
-            finite = np.isfinite(X1).all(axis=1)
+            good = np.isfinite(X1).all(axis=1)
+            all_good = bool(good.all())
             calls += 4
             steps += 1
-            if finite.all():
+            if all_good:
                 K1 = f(t1, X1)
-                bad = None
-                good = finite
             else:
-                bad = ~finite
-                good = finite
                 K1 = np.zeros_like(X1)
                 if good.any():
                     K1[good] = f(t1, X1[good])
@@ -291,10 +288,10 @@ def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
                 xe = _hermite(0.0, x0s, f0s, h, x1s, f1s, (s * h)[:, None])
                 idx = active[land]
                 t_out[idx], X[idx], status[idx] = t + s * h, xe, "event"
-            if bad is not None:
-                idx = active[bad]
-                t_out[idx], X[idx], status[idx] = t, Xa[bad], "failed"
-            if bad is None and not land.any():  # nobody ended: no copies
+            if not all_good:
+                idx = active[~good]
+                t_out[idx], X[idx], status[idx] = t, Xa[~good], "failed"
+            if all_good and not land.any():  # nobody ended: no copies
                 Xa, K = X1, K1
             else:
                 keep = good & ~land

@@ -700,9 +700,10 @@ static void mass_stage(const prps_ctx *c, const tstate *ts, const double *x, mst
     ms->material[1] = m2;
     ms->material[2] = pm->material.v;
     ms->offset = pm->material_cg.v - pm->L_cm.v;
-    double kp[7] = {P[P_RJ1], P[P_RJ1 + 1], P[P_RJ1 + 2], pm->L_cm.v, L_x0, L_t, pm->L_cm.dd};
+    const double kp[7] = {P[P_RJ1], P[P_RJ1 + 1], P[P_RJ1 + 2], pm->L_cm.v, L_x0, L_t,
+                          pm->L_cm.dd}; /* the kernel's parameters, layout.P_NAMES */
     for (int i = 0; i < 7; ++i) ms->kp[i] = kp[i];
-    ms->L_cm = kp[3];
+    ms->L_cm = pm->L_cm.v;
     ms->L_x0 = L_x0;
     ms->L_t = L_t;
 }
@@ -965,9 +966,10 @@ static void eval_block(const prps_ctx *c, const tstate *ts, const double *x, dou
                     int k = PRPS_OFF_OMEGA_P + (6 + j) * NQ + 5 + i;
                     o[k] = ov[k][l];
                 }
-            if (ts->deploying)
+            if (ts->deploying) { /* the alignment spring solves with the lane's factors */
                 for (int i = 0; i < NQ * NQ; ++i) A[i] = Av[i][l];
-            for (int i = 0; i < NQ; ++i) invd[i] = invdv[i][l];
+                for (int i = 0; i < NQ; ++i) invd[i] = invdv[i][l];
+            }
             st = loads_stage(c, ts, x + l * NX, o, &ms[l], A, invd, moment, force);
         }
         if (st) { /* the lane's right side is computed anyway, then discarded */

@@ -143,8 +143,8 @@ static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
         Py_BEGIN_ALLOW_THREADS
         bad = prps_rhs_eval(self->ctx, (long)n, t, xd, dx, status, self->threads);
         Py_END_ALLOW_THREADS
-    } else {
-        bad = prps_rhs_eval(self->ctx, (long)n, t, xd, dx, status, 1);
+    } else { /* too small for threads anyway (prps_rhs_eval's PRPS_MIN_CHUNK) */
+        bad = prps_rhs_eval(self->ctx, (long)n, t, xd, dx, status, self->threads);
     }
     if (bad) {
         npy_intp dims[1] = {n};
