@@ -320,22 +320,52 @@ def many_trajectories(n: int, quick: bool) -> dict:
             "nominal_end_vs_simulate_max_rel_diff": diff if same_end else f"ends differ: {nominal.t[-1]}"}
 
 
-def dispersion_runs(n: int) -> dict:
-    """Runs per second of a dispersion study of end_to_end_dispersed, local processes and Dask."""
+def dispersion_runs(n: int, big: int) -> dict:
+    """Issue 13: a dispersion study of end_to_end_dispersed, seed 1, 2 local processes, on the
+    batched engine and on the one-at-a-time engine (--no-batch), the same n runs; the batched
+    engine also on ``big`` runs (how the time grows with the count) and on a Dask LocalCluster."""
+    import csv
     import tempfile
 
+    from prps.studies import montecarlo
     from prps.studies.montecarlo import Study
 
     case = load("end_to_end_dispersed")
-    out: dict = {"runs": n}
-    with tempfile.TemporaryDirectory() as tmp:
+    batch = min(montecarlo.LANES, max(1, n // 4))  # prps montecarlo's default for 2 workers
+    out: dict = {"runs": n, "batch_size": batch, "lanes_per_task": montecarlo.LANES}
+
+    def study(tag, runs, **kw):
         t0 = time.perf_counter()
-        rows = Study(case, n, 1, Path(tmp) / "local", batch_size=8, workers=2).run()
-        out["local_2_workers_runs_per_s"] = n / (time.perf_counter() - t0)
+        s = Study(case, runs, 1, Path(tmp) / tag, workers=2, **kw)
+        rows = s.run()
+        wall = time.perf_counter() - t0
         outcomes: dict[str, int] = {}
         for row in rows:
             outcomes[row["outcome"]] = outcomes.get(row["outcome"], 0) + 1
-        out["outcomes"] = outcomes
+        out[f"{tag}_wall_s"], out[f"{tag}_runs_per_s"] = wall, runs / wall
+        out[f"{tag}_outcomes"], out[f"{tag}_engine"] = outcomes, s.engine
+        with (Path(tmp) / tag / "runs.csv").open(newline="") as fh:
+            return list(csv.DictReader(fh))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        batched = study("batched", n, batch_size=batch)
+        one = study("no_batch", n, batch_size=8, batched=False)
+        out["batched_over_no_batch_runs_per_s"] = (out["batched_runs_per_s"]
+                                                   / out["no_batch_runs_per_s"])
+        worst, differ = 0.0, []
+        for a, b in zip(batched, one, strict=True):
+            for k in b:
+                if a[k] != b[k]:
+                    try:
+                        worst = max(worst, abs(float(a[k]) - float(b[k])) / abs(float(b[k])))
+                    except ValueError:
+                        worst = math.inf
+                    differ.append(k) if k not in differ else None
+        out["tables_differ_in_columns"] = differ
+        out["tables_max_rel_diff"] = worst
+        if big:
+            study(f"batched_{big}", big, batch_size=montecarlo.LANES)
+            out[f"wall_{big}_over_wall_{n}"] = out[f"batched_{big}_wall_s"] / out["batched_wall_s"]
         try:
             from dask.distributed import LocalCluster
         except ImportError:
@@ -344,10 +374,10 @@ def dispersion_runs(n: int) -> dict:
         with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
                           dashboard_address=None) as cluster:
             t0 = time.perf_counter()
-            Study(case, n, 1, Path(tmp) / "dask", batch_size=8,
+            Study(case, n, 1, Path(tmp) / "dask", batch_size=batch,
                   scheduler=cluster.scheduler_address).run()
             out["dask_local_cluster_2_workers_runs_per_s"] = n / (time.perf_counter() - t0)
-        tables = [(Path(tmp) / e / "runs.csv").read_bytes() for e in ("local", "dask")]
+        tables = [(Path(tmp) / e / "runs.csv").read_bytes() for e in ("batched", "dask")]
         out["dask_table_identical_to_local"] = tables[0] == tables[1]
     return out
 
@@ -539,7 +569,7 @@ def main(argv=None) -> int:
          lambda: batched(sec, (1, 16) if a.quick else (1, 16, 256, N_BIG))),
         ("end_to_end", lambda: end_to_end_run((0.01, 0.005, 0.0025), a.quick)),
         ("many_trajectories_one_batch", lambda: many_trajectories(50 if a.quick else 1000, a.quick)),
-        ("dispersion_study", lambda: dispersion_runs(4 if a.quick else 1000)),
+        ("dispersion_study", lambda: dispersion_runs(4 if a.quick else 1000, 0 if a.quick else 10000)),
         ("flops_per_evaluation", flops),
         ("breakdown_numpy", lambda: breakdown_numpy(a.quick)),
         ("breakdown_c_per_state", lambda: breakdown_c(a.quick)),
@@ -651,6 +681,24 @@ def targets(res: dict) -> list[dict]:
                 fig = "; ".join(f"{name} {v['ratio_new_over_old_time']:.3f}" for name, v in rs.items())
                 out.append({"target": f"(info) c vs e32c387, {what}", "figure": "new/old time " + fig,
                             "status": "info"})
+    d = res["dispersion_study"]
+    n = d["runs"]
+    r = d["batched_over_no_batch_runs_per_s"]
+    out.append({"target": "issue 13: prps montecarlo end_to_end_dispersed, batched >= 10x the runs/s "
+                          "of --no-batch (the same study, 2 processes)",
+                "figure": f"{r:.3g}x: {d['batched_runs_per_s']:.3g} vs {d['no_batch_runs_per_s']:.3g} "
+                          f"runs/s over {n} runs; tables differ only in {d['tables_differ_in_columns']} "
+                          f"(max rel {d['tables_max_rel_diff']:.2g})",
+                "status": _met(r >= 10.0) if not res["machine"]["quick"] else "n/a (quick)"})
+    out.append({"target": "issue 13: 1000 dispersed end-to-end runs < 60 s wall (2 cores)",
+                "figure": f"{d['batched_wall_s']:.3g} s for {n} runs ({d['batched_outcomes']})",
+                "status": _met(d["batched_wall_s"] < 60.0) if n == 1000 else "n/a (quick)"})
+    big = [k for k in d if k.startswith("wall_") and k.endswith(f"_over_wall_{n}")]
+    if big:
+        m = int(big[0].split("_")[1])
+        out.append({"target": f"(info) growth with the count: {m} runs", "figure":
+                    f"{d[f'batched_{m}_wall_s']:.4g} s, {d[f'batched_{m}_runs_per_s']:.3g} runs/s; "
+                    f"wall x{d[big[0]]:.3g} for x{m // n} runs", "status": "info"})
     e = res["end_to_end"]
     out.append({"target": "(earlier) end_to_end run, c, < 1.5 s wall",
                 "figure": f"{e['wall_s_c']:.3g} s for {e['simulated_s_c']:.3g} s simulated "

@@ -123,11 +123,28 @@ class ModelNumPyEmitter:
         return lines
 
 
+class ModelCPrinter(C99CodePrinter):
+    """C99 with small integer powers as products and x^(k/2) as products with sqrt(x): pow()
+    is a library call of ~20 ns that C compilers keep (they may not reassociate), where the
+    products are a few cycles; the values agree with pow's to a few ulps (tests/test_models.py
+    compares every kernel with its SymPy expression and with its NumPy twin)."""
+
+    def _print_Pow(self, expr):
+        b, e = expr.base, expr.exp
+        if e.is_Integer and 2 <= e <= 8:
+            x = self.parenthesize(b, 100)
+            return "(" + "*".join([x] * int(e)) + ")"
+        if e.is_Rational and e.q == 2 and 1 <= e.p <= 7:  # x^(k + 1/2)
+            x = self.parenthesize(b, 100)
+            return "(" + "*".join([x] * (e.p // 2) + [f"sqrt({self._print(b)})"]) + ")"
+        return super()._print_Pow(expr)
+
+
 class ModelCEmitter:
     """A C99 function ``void prps_<name>(args..., double *out)`` per kernel."""
 
     def __init__(self) -> None:
-        self.c = C99CodePrinter()
+        self.c = ModelCPrinter()
 
     def function(self, kernel: Kernel) -> list[str]:
         tmp, red, used = _cse(kernel)

@@ -156,7 +156,11 @@ def wake_ratio(r_over_d, z_over_d, a, k, m, n, z_min) -> sp.Expr:
     d1 = a / z**m
     d2 = -1 / (sp.Float("0.435") * k * k * z ** (2 * n))
     y = d2 * r_over_d**2
-    small = sp.Abs(y) < sp.Float("1e-300")
+    # on the axis y = 0 and the bracket is 0/0: there its limit, the centre-line value (1 - D1)^2.
+    # Tested on r/d, not on y: then the test does not repeat z^(2n) (a pow() per evaluation); for
+    # |r/d| < 1e-150, |y| < 1e-298 |d2| and the limit is exact to that (|d2| <= 1/(0.435 k^2
+    # z_min^(2n)), a few units)
+    small = sp.Abs(r_over_d) < sp.Float("1e-150")
     ys = sp.Piecewise((1, small), (y, True))
     ratio = sp.Piecewise(((1 - d1) ** 2, small),
                          (1 + 2 * d1 * (-expm1(ys) + d1 * expm1(2 * ys) / 4) / ys, True))

@@ -171,7 +171,7 @@ def test_finite_wake_reduces_pressure(consts):
     assert np.all(got[mask] > 0.0)
 
 
-@pytest.mark.parametrize("r", [0.0, 1e-6, 1e-8])
+@pytest.mark.parametrize("r", [0.0, 1e-6, 1e-8, 1e-140, 1e-160])  # the axis test is |r| < 1e-150
 def test_small_radius_conditioning(r):
     """The disk average is a smooth function of r with limit (1 - D1)^2 at r = 0; a correct
     implementation gives it to 1e-10 at any r >= 0 (e.g. with expm1)."""

@@ -26,7 +26,7 @@ from prps.io.writers import check_output, resolved_toml, write_run
 from prps.mechanics.model import Model
 from prps.mechanics.state import ALTITUDE
 from prps.models import stability
-from prps.studies.montecarlo import EngineError
+from prps.studies.montecarlo import LANES, EngineError
 
 __all__ = ["bundled_cases", "build_parser", "derived", "main", "resolve_case_path"]
 
@@ -227,11 +227,19 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     case = load_case(path)
     if not dispersion.parse(case):
         raise CaseError(f"{path}: has no [dispersions] table (see docs/cases.md, Dispersions)")
-    if args.runs < 1 or args.batch_size < 1 or args.workers < 1:
-        raise CaseError(f"{path}: --runs, --batch-size and --workers must be >= 1")
+    # default: the batched engine's lanes full, and at least two tasks per worker to share
+    batch = args.batch_size if args.batch_size is not None else (
+        8 if args.no_batch else min(montecarlo.LANES, max(1, -(-args.runs // (2 * args.workers)))))
+    if args.runs < 1 or batch < 1 or args.workers < 1 or args.keep_series < 0:
+        raise CaseError(f"{path}: --runs, --batch-size and --workers must be >= 1, "
+                        "--keep-series >= 0")
+    keep = sorted(set(range(min(args.keep_series, args.runs))) | set(args.keep_run or ()))
+    bad = [r for r in keep if not 0 <= r < args.runs]
+    if bad:
+        raise CaseError(f"{path}: --keep-run {bad[0]}: no such run (runs 0 to {args.runs - 1})")
     outdir = Path(args.output) if args.output else Path("out") / f"{case.name}_mc"
-    study = Study(case, args.runs, args.seed, outdir, args.batch_size, args.workers,
-                  args.scheduler, args.backend)
+    study = Study(case, args.runs, args.seed, outdir, batch, args.workers, args.scheduler,
+                  args.backend, batched=not args.no_batch, keep=tuple(keep))
     legacy = montecarlo.legacy_figures(outdir)  # before the study replaces its record
     progress = RunsProgress(enabled=False if args.quiet else None)
     t0 = time.perf_counter()
@@ -256,8 +264,10 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
                       f"({', '.join(removed)})")
     if not args.quiet:
         o = stats["figures"]
+        engine = study.engine
         print(f"study       {case.name}: {len(rows)} runs, seed {args.seed}, {wall:.1f} s wall, "
-              f"{len(rows) / max(wall, 1e-9):.2f} runs/s")
+              f"{len(rows) / max(wall, 1e-9):.2f} runs/s ({engine}, {args.workers} worker(s), "
+              f"{batch} runs per task)")
         ends = stats["outcomes_of_runs"]
         n = max(len(rows), 1)
 
@@ -274,6 +284,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
                       f"{o[k]['sigma']:.4g}, p95 {o[k]['p95']:.5g}  (over {o[k]['n']} "
                       f"{o[k]['population']} runs)")
         print(f"output      {outdir}/ (runs.csv, stats.json, study.json, nominal.npz{figs})")
+        if keep:
+            print(f"series      {outdir / 'series'}/ (runs {', '.join(map(str, keep))})")
     return 0
 
 
@@ -325,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
                         formatter_class=ex,
                         epilog="examples:\n  prps montecarlo end_to_end_dispersed --runs 200 --seed 1\n"
                         "  prps montecarlo end_to_end_dispersed --runs 200 --seed 1 --resume\n"
+                        "  prps montecarlo end_to_end_dispersed --runs 1000 --keep-run 17\n"
                         "  prps montecarlo end_to_end_dispersed --runs 1000 --scheduler tcp://127.0.0.1:8786")
     mc.add_argument("case", help="case file (.toml) with a [dispersions] table, or a bundled case")
     mc.add_argument("--runs", type=int, required=True, help="number of runs")
@@ -335,7 +348,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="local processes (default: one per core)")
     mc.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://host:8786 "
                     "(needs prps[dask]; see the README)")
-    mc.add_argument("--batch-size", type=int, default=8, help="runs per task (default 8)")
+    mc.add_argument("--batch-size", type=int, default=None,
+                    help=f"runs per task (default: the runs shared in two tasks per worker, at "
+                    f"most {LANES}; with --no-batch 8); a batched task integrates up to {LANES} "
+                    "of its runs at once")
+    mc.add_argument("--no-batch", action="store_true",
+                    help="the one-run-at-a-time engine (each run as `prps run` steps it) instead "
+                    "of the batched engine; the same table")
+    mc.add_argument("--keep-series", type=int, default=0, metavar="N",
+                    help="also write the full series of the first N runs, to series/run_<n>/")
+    mc.add_argument("--keep-run", type=int, action="append", metavar="ID",
+                    help="also write the full series of run ID (repeatable)")
     mc.add_argument("--resume", action="store_true", help="finish a study that was stopped, or "
                     "add runs to a finished one")
     mc.add_argument("--backend", choices=("numpy", "c"), default="c",

@@ -270,9 +270,11 @@ static void mass_stage(const prps_ctx *c, const prps_mode *md, const double *siz
 }
 
 /* Loads (the generated where and loads kernels, with the lookups between) and Eq. 3's bracketed
-   terms: br[0..8] moments, br[9..17] forces. */
+   terms: br[0..8] moments, br[9..17] forces; dg (or NULL): the loads kernel's PRPS_NDIAG
+   diagnostics (tension .. aero_par). */
+#define PRPS_NDIAG (PRPS_LOADS_FLIGHT_AERO_PAR - PRPS_LOADS_FLIGHT_TENSION + 1)
 static void loads_stage(const prps_ctx *c, const prps_mode *md, const double *size, const double *x,
-                        const double *o, const mstate *s, double *br)
+                        const double *o, const mstate *s, double *br, double *dg)
 {
     const double *P = c->P;
     double h[3], look[11], lo[NLOADS];
@@ -287,10 +289,11 @@ static void loads_stage(const prps_ctx *c, const prps_mode *md, const double *si
     else prps_loads_flight(o, s->ms, x, size, look, P, lo);
     prps_bracket(s->inertia, s->inertia_rate, s->mass, s->mass_rate, o + PRPS_OFF_OMEGA, o + PRPS_OFF_ALPHA_R, o + PRPS_OFF_V,
                  o + PRPS_OFF_A_R, lo + PRPS_LOADS_FLIGHT_M, lo + PRPS_LOADS_FLIGHT_F, br);
+    if (dg) memcpy(dg, lo + PRPS_LOADS_FLIGHT_TENSION, sizeof(double) * PRPS_NDIAG);
 }
 
 static int eval_one(const prps_ctx *c, const prps_mode *md, const double *size, const double *x,
-                    double *dx)
+                    double *dx, double *dg)
 {
     double o[PRPS_KIN_NOUT], A[NQ * NQ], invd[NQ], br[18], b[NQ];
     mstate s;
@@ -303,7 +306,7 @@ static int eval_one(const prps_ctx *c, const prps_mode *md, const double *size, 
     PROF_MARK(PROF_MATRIX);
     if (ldl12(A, invd)) return ST_SINGULAR_MASS;
     PROF_MARK(PROF_FACTOR);
-    loads_stage(c, md, size, x, o, &s, br);
+    loads_stage(c, md, size, x, o, &s, br, dg);
     PROF_MARK(PROF_LOADS);
     prps_generalized_forces(o, br, br + 9, b);
     ldl12_solve(A, invd, b);
@@ -357,9 +360,10 @@ static void ldl12_solve_v(const PRPS_VD *L, const PRPS_VD *invd, PRPS_VD *x)
 }
 
 /* PRPS_W consecutive states: the same results as eval_one on each, bit for bit (the lanes run the
-   scalar code's operations; tests/test_fastrhs.py compares them). */
-static void eval_block(const prps_ctx *c, const prps_mode *md, const double *size, const double *x,
-                       double *dx, int *status)
+   scalar code's operations; tests/test_fastrhs.py compares them). Lane l has the context, mode
+   and size c[l * st], md[l * st], size + 3 l st (st = 0: one for all), all in one chart. */
+static void eval_block(const prps_ctx *const *c, const prps_mode *md, const double *size, long st,
+                       const double *x, double *dx, double *dg, int *status)
 {
     enum { W_ = PRPS_W };
     mstate s[W_];
@@ -370,14 +374,14 @@ static void eval_block(const prps_ctx *c, const prps_mode *md, const double *siz
     PROF_START(W_);
     for (int l = 0; l < W_; ++l) {
         const double *xl = x + l * NX;
-        mass_stage(c, md, size, xl, &s[l]);
+        mass_stage(c[l * st], md + l * st, size + 3 * l * st, xl, &s[l]);
         for (int i = 0; i < NQ; ++i) qv[i][l] = xl[i], uv[i][l] = xl[NQ + i];
         for (int i = 0; i < PRPS_KIN_NP; ++i) pv[i][l] = s[l].kp[i];
         for (int i = 0; i < 27; ++i) Iv[i][l] = s[l].inertia[i];
         for (int i = 0; i < 3; ++i) mv[i][l] = s[l].mass[i];
     }
     PROF_MARK(PROF_MASS);
-    prps_kinematics_v_by_chart[md->chart](qv, uv, pv, ov);
+    prps_kinematics_v_by_chart[md[0].chart](qv, uv, pv, ov);
     PROF_MARK(PROF_KIN);
     prps_mass_matrix_v(ov, Iv, mv, Av);
     PROF_MARK(PROF_MATRIX);
@@ -386,7 +390,8 @@ static void eval_block(const prps_ctx *c, const prps_mode *md, const double *siz
     for (int l = 0; l < W_; ++l) {
         status[l] = bad[l] ? ST_SINGULAR_MASS : ST_OK;
         for (int i = 0; i < PRPS_KIN_NOUT; ++i) o[i] = ov[i][l];
-        loads_stage(c, md, size, x + l * NX, o, &s[l], br);
+        loads_stage(c[l * st], md + l * st, size + 3 * l * st, x + l * NX, o, &s[l], br,
+                    dg ? dg + l * PRPS_NDIAG : NULL);
         for (int i = 0; i < 9; ++i) mom[i][l] = br[i], frc[i][l] = br[9 + i];
     }
     PROF_MARK(PROF_LOADS);
@@ -409,24 +414,41 @@ static void eval_block(const prps_ctx *c, const prps_mode *md, const double *siz
 #define PRPS_MIN_CHUNK 128 /* states per thread below which a thread does not pay for itself */
 
 typedef struct {
-    const prps_ctx *c;
+    const prps_ctx *const *c; /* state i's context, mode and size: c[i st], md[i st], size + 3 i st */
     const prps_mode *md;
     const double *size, *x;
-    double *dx;
+    long st; /* 0: one context, mode and size for the batch; 1: one per state (a study's lanes) */
+    double *dx, *dg;
     int *status;
     long n;
     long next; /* the first state no thread has taken (atomic) */
 } batch;
 
+#ifdef PRPS_VD
+static int one_chart(const prps_mode *md, long st) /* PRPS_W states in one chart combination */
+{
+    for (int l = 1; l < PRPS_W; ++l)
+        if (md[l * st].chart != md[0].chart) return 0;
+    return 1;
+}
+#endif
+
 static void run_range(const batch *bt, long i0, long i1)
 {
-    long i = i0;
+    long i = i0, st = bt->st;
+    for (; i < i1; ++i) {
 #ifdef PRPS_VD
-    for (; i + PRPS_W <= i1; i += PRPS_W)
-        eval_block(bt->c, bt->md, bt->size, bt->x + i * NX, bt->dx + i * NX, bt->status + i);
+        if (i + PRPS_W <= i1 && one_chart(bt->md + i * st, st)) {
+            eval_block(bt->c + i * st, bt->md + i * st, bt->size + 3 * i * st, st, bt->x + i * NX,
+                       bt->dx + i * NX, bt->dg ? bt->dg + i * PRPS_NDIAG : NULL, bt->status + i);
+            i += PRPS_W - 1;
+            continue;
+        }
 #endif
-    for (; i < i1; ++i)
-        bt->status[i] = eval_one(bt->c, bt->md, bt->size, bt->x + i * NX, bt->dx + i * NX);
+        bt->status[i] = eval_one(bt->c[i * st], bt->md + i * st, bt->size + 3 * i * st,
+                                 bt->x + i * NX, bt->dx + i * NX,
+                                 bt->dg ? bt->dg + i * PRPS_NDIAG : NULL);
+    }
 }
 
 static void *run_batch(void *arg)
@@ -450,6 +472,27 @@ prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const 
 
 void prps_rhs_free(prps_ctx *c) { free(c); }
 
+/* Up to nthreads threads evaluate the batch; the states that failed get NaN rows; their count. */
+static long run_threads(batch *bt, int nthreads)
+{
+    long n = bt->n, nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
+    if (nt > n / PRPS_MIN_CHUNK) nt = n / PRPS_MIN_CHUNK;
+    if (nt < 1) nt = 1;
+    pthread_t th[PRPS_MAX_THREADS];
+    int started[PRPS_MAX_THREADS];
+    for (long k = 1; k < nt; ++k) started[k] = pthread_create(&th[k], NULL, run_batch, bt) == 0;
+    run_batch(bt); /* the caller's thread takes its share too (all of it, if none started) */
+    for (long k = 1; k < nt; ++k)
+        if (started[k]) pthread_join(th[k], NULL);
+    long bad = 0;
+    for (long i = 0; i < n; ++i)
+        if (bt->status[i]) {
+            bad++;
+            for (int j = 0; j < NX; ++j) bt->dx[i * NX + j] = NAN;
+        }
+    return bad;
+}
+
 /* dx (n x 24) = f(t, x (n x 24)) in the mode (kind, rep, chart, t_stretch); status[i] = 0 or a
    singular-matrix code. Returns the number of states that failed (their dx is NaN). Up to
    nthreads threads share a large batch. */
@@ -459,21 +502,127 @@ long prps_rhs_eval(const prps_ctx *c, int kind, int rep, int chart, double t_str
     prps_mode md = {kind, rep, chart, t_stretch};
     double size[3], tt[2] = {t, t_stretch};
     prps_size(tt, c->P, size); /* the generated inflation law (codegen/models.py) */
+    batch bt = {&c, &md, size, x, 0, dx, NULL, status, n, 0};
+    return run_threads(&bt, nthreads);
+}
+
+/* ---- a study's lanes (prps/integration/lanes.py) ---------------------------------------------- */
+/* the canopy's size (the generated inflation law) of nl lanes at times t */
+static void lane_sizes(const prps_ctx *const *c, const prps_mode *md, const double *t, long nl,
+                       double *size)
+{
+    for (long l = 0; l < nl; ++l) {
+        double tt[2] = {t[l], md[l].t_stretch};
+        prps_size(tt, c[l]->P, size + 3 * l);
+    }
+}
+
+/* nl <= PRPS_W lanes, lane l in context c[l] and mode md[l] with the size size + 3 l: dx, dg (or
+   NULL), status */
+static void lanes_block(const prps_ctx *const *c, const prps_mode *md, const double *size, long nl,
+                        const double *x, double *dx, double *dg, int *status)
+{
+#ifdef PRPS_VD
+    if (nl == PRPS_W && one_chart(md, 1)) {
+        eval_block(c, md, size, 1, x, dx, dg, status);
+        return;
+    }
+#endif
+    for (long l = 0; l < nl; ++l)
+        status[l] = eval_one(c[l], md + l, size + 3 * l, x + l * NX, dx + l * NX,
+                             dg ? dg + l * PRPS_NDIAG : NULL);
+}
+
+typedef struct {
+    const prps_ctx *const *c;
+    const prps_mode *md;
+    const double *t, *h, *t1, *x, *k; /* h NULL: evaluate only, f(t, x) into k1 */
+    double *x1, *k1, *dg;
+    int *pre, *post;
+    long n, next; /* next: the first lane no thread has taken (atomic) */
+} lanes_job;
+
+/* One RK4 step of nl lanes from i: integrate.rk4_step's operations in its order, so each lane's
+   x1 is the one-run engine's bit for bit; then k1 = f(t1, x1) with its diagnostics. pre: a stage
+   (k2, k3, k4) was singular; post: k1 was. */
+static void step_block(const lanes_job *j, long i, long nl)
+{
+    const prps_ctx *const *c = j->c + i;
+    const prps_mode *md = j->md + i;
+    const double *x = j->x + i * NX, *k = j->k + i * NX, *h = j->h + i, *t = j->t + i;
+    double ts[PRPS_W], xs[PRPS_W * NX], k2[PRPS_W * NX], k3[PRPS_W * NX], k4[PRPS_W * NX];
+    double sh[3 * PRPS_W], s1[3 * PRPS_W]; /* the sizes at t + h/2 (k2, k3) and t + h (k4) */
+    int st[PRPS_W], pre[PRPS_W], same = 1;
+    for (long l = 0; l < nl; ++l) {
+        double hh = h[l] / 2;
+        ts[l] = t[l] + hh;
+        for (int m = 0; m < NX; ++m) xs[l * NX + m] = x[l * NX + m] + hh * k[l * NX + m];
+    }
+    lane_sizes(c, md, ts, nl, sh);
+    lanes_block(c, md, sh, nl, xs, k2, NULL, pre);
+    for (long l = 0; l < nl; ++l) {
+        double hh = h[l] / 2;
+        for (int m = 0; m < NX; ++m) xs[l * NX + m] = x[l * NX + m] + hh * k2[l * NX + m];
+    }
+    lanes_block(c, md, sh, nl, xs, k3, NULL, st);
+    for (long l = 0; l < nl; ++l) {
+        pre[l] |= st[l];
+        ts[l] = t[l] + h[l];
+        same &= ts[l] == j->t1[i + l];
+        for (int m = 0; m < NX; ++m) xs[l * NX + m] = x[l * NX + m] + h[l] * k3[l * NX + m];
+    }
+    lane_sizes(c, md, ts, nl, s1);
+    lanes_block(c, md, s1, nl, xs, k4, NULL, st);
+    double *x1 = j->x1 + i * NX;
+    for (long l = 0; l < nl; ++l) {
+        j->pre[i + l] = pre[l] | st[l];
+        double h6 = h[l] / 6;
+        for (int m = 0; m < NX; ++m) {
+            long q = l * NX + m;
+            x1[q] = x[q] + h6 * (k[q] + 2 * k2[q] + 2 * k3[q] + k4[q]);
+        }
+    }
+    if (!same) lane_sizes(c, md, j->t1 + i, nl, s1); /* t1 is a breakpoint a rounding away */
+    lanes_block(c, md, s1, nl, x1, j->k1 + i * NX, j->dg + i * PRPS_NDIAG, j->post + i);
+}
+
+static void *run_lanes(void *arg)
+{
+    lanes_job *j = (lanes_job *)arg;
+    for (;;) {
+        long i0 = __atomic_fetch_add(&j->next, PRPS_GRAB, __ATOMIC_RELAXED);
+        if (i0 >= j->n) break;
+        long i1 = i0 + PRPS_GRAB < j->n ? i0 + PRPS_GRAB : j->n;
+        for (long i = i0; i < i1; i += PRPS_W) {
+            long nl = i1 - i < PRPS_W ? i1 - i : PRPS_W;
+            if (j->h) {
+                step_block(j, i, nl);
+                continue;
+            }
+            double size[3 * PRPS_W];
+            lane_sizes(j->c + i, j->md + i, j->t1 + i, nl, size);
+            lanes_block(j->c + i, j->md + i, size, nl, j->x1 + i * NX, j->k1 + i * NX,
+                        j->dg ? j->dg + i * PRPS_NDIAG : NULL, j->post + i);
+        }
+    }
+    return NULL;
+}
+
+/* A study's lanes, lane i in context c[i] and mode md[i]. With h: one RK4 step each from (t[i],
+   x[i], k[i] = f(t, x)) to t1[i] (x1 and k1 = f(t1, x1), with dg, pre, post as step_block).
+   Without (h, t, x, k, pre NULL): k1 = f(t1, x1), dg (or NULL), post. Up to nthreads threads. */
+void prps_rhs_lanes(const prps_ctx *const *c, const prps_mode *md, long n, const double *t,
+                    const double *h, const double *t1, const double *x, const double *k,
+                    double *x1, double *k1, double *dg, int *pre, int *post, int nthreads)
+{
+    lanes_job j = {c, md, t, h, t1, x, k, x1, k1, dg, pre, post, n, 0};
     long nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
-    if (nt > n / PRPS_MIN_CHUNK) nt = n / PRPS_MIN_CHUNK;
+    if (nt > n * (h ? 4 : 1) / PRPS_MIN_CHUNK) nt = n * (h ? 4 : 1) / PRPS_MIN_CHUNK;
     if (nt < 1) nt = 1;
-    batch bt = {c, &md, size, x, dx, status, n, 0};
     pthread_t th[PRPS_MAX_THREADS];
     int started[PRPS_MAX_THREADS];
-    for (long k = 1; k < nt; ++k) started[k] = pthread_create(&th[k], NULL, run_batch, &bt) == 0;
-    run_batch(&bt); /* the caller's thread takes its share too (all of it, if none started) */
-    for (long k = 1; k < nt; ++k)
-        if (started[k]) pthread_join(th[k], NULL);
-    long bad = 0;
-    for (long i = 0; i < n; ++i)
-        if (status[i]) {
-            bad++;
-            for (int j = 0; j < NX; ++j) dx[i * NX + j] = NAN;
-        }
-    return bad;
+    for (long q = 1; q < nt; ++q) started[q] = pthread_create(&th[q], NULL, run_lanes, &j) == 0;
+    run_lanes(&j);
+    for (long q = 1; q < nt; ++q)
+        if (started[q]) pthread_join(th[q], NULL);
 }

@@ -15,6 +15,11 @@
        kind, rep, chart, t_stretch : the mode (prps.fastrhs.mode_args): which loads and mass
                   kernels, which chart combination, when the lines stretched.
    Rhs(t, x) -> dx, a new array shaped like x. The GIL is released for batches of 64 or more.
+
+   lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes (prps_rhs_lanes),
+       lane i in the context and mode of the Rhs rhs[i] (a list): one RK4 step from (t, x, k) by
+       h to t1, into x1, k1 (n, 24), dg (n, 8), pre, post (n,) int32; or, with t, h, k, pre
+       None, k1 = f(t1, x1) alone. All C-contiguous, written in place.
 */
 #include <structmember.h>
 
@@ -206,7 +211,69 @@ static PyObject *mod_abi(PyObject *self, PyObject *unused)
     return Py_BuildValue("sii", PRPS_TABLE_SHA256, PRPS_N_PARAMS, PRPS_N_FLAGS);
 }
 
+static int lane_array(PyObject *a, int typenum, npy_intp n, npy_intp cols, int write)
+{
+    PyArrayObject *x = (PyArrayObject *)a;
+    if (!PyArray_CheckExact(a) || PyArray_TYPE(x) != typenum || !PyArray_ISCARRAY(x) ||
+        PyArray_SIZE(x) != n * cols || (write && !PyArray_ISWRITEABLE(x))) {
+        PyErr_Format(PyExc_TypeError, "lanes: an array is not C-contiguous of %ld x %ld",
+                     (long)n, (long)cols);
+        return 0;
+    }
+    return 1;
+}
+
+#define LANE_DATA(a) ((a) == Py_None ? NULL : (double *)PyArray_DATA((PyArrayObject *)(a)))
+
+/* lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the Rhs list rhs;
+   t, h, k, pre None: evaluate only (k1 = f(t1, x1)); dg None: no diagnostics. */
+static PyObject *mod_lanes(PyObject *self, PyObject *args)
+{
+    PyObject *list, *t, *h, *t1, *x, *k, *x1, *k1, *dg, *pre, *post;
+    int threads;
+    if (!PyArg_ParseTuple(args, "O!OOOOOOOOOOi:lanes", &PyList_Type, &list, &t, &h, &t1, &x, &k,
+                          &x1, &k1, &dg, &pre, &post, &threads))
+        return NULL;
+    npy_intp n = PyList_GET_SIZE(list);
+    int step = h != Py_None;
+    if (!lane_array(t1, NPY_DOUBLE, n, 1, 0) || !lane_array(k1, NPY_DOUBLE, n, NX, 1) ||
+        !lane_array(post, NPY_INT, n, 1, 1) || !lane_array(x1, NPY_DOUBLE, n, NX, step) ||
+        (dg != Py_None && !lane_array(dg, NPY_DOUBLE, n, PRPS_NDIAG, 1)) ||
+        (step && (!lane_array(t, NPY_DOUBLE, n, 1, 0) || !lane_array(h, NPY_DOUBLE, n, 1, 0) ||
+                  !lane_array(x, NPY_DOUBLE, n, NX, 0) || !lane_array(k, NPY_DOUBLE, n, NX, 0) ||
+                  !lane_array(pre, NPY_INT, n, 1, 1) || dg == Py_None)))
+        return NULL;
+    const prps_ctx **c = (const prps_ctx **)malloc(sizeof(prps_ctx *) * (size_t)(n + 1));
+    prps_mode *md = (prps_mode *)malloc(sizeof(prps_mode) * (size_t)(n + 1));
+    if (!c || !md) {
+        free(c), free(md);
+        return PyErr_NoMemory();
+    }
+    for (npy_intp i = 0; i < n; ++i) {
+        PyObject *r = PyList_GET_ITEM(list, i);
+        if (Py_TYPE(r) != &RhsType || !((RhsObject *)r)->ctx) {
+            free(c), free(md);
+            PyErr_SetString(PyExc_TypeError, "lanes: rhs must be a list of initialised Rhs");
+            return NULL;
+        }
+        RhsObject *o = (RhsObject *)r;
+        c[i] = o->ctx;
+        md[i] = (prps_mode){o->kind, o->rep, o->chart, o->t_stretch};
+    }
+    Py_BEGIN_ALLOW_THREADS
+    prps_rhs_lanes(c, md, (long)n, step ? LANE_DATA(t) : NULL, step ? LANE_DATA(h) : NULL,
+                   LANE_DATA(t1), step ? LANE_DATA(x) : NULL, step ? LANE_DATA(k) : NULL,
+                   LANE_DATA(x1), LANE_DATA(k1), LANE_DATA(dg),
+                   step ? (int *)PyArray_DATA((PyArrayObject *)pre) : NULL,
+                   (int *)PyArray_DATA((PyArrayObject *)post), threads);
+    Py_END_ALLOW_THREADS
+    free(c), free(md);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef mod_methods[] = {
+    {"lanes", mod_lanes, METH_VARARGS,
+     "lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes"},
     {"abi", mod_abi, METH_NOARGS, "(the parameter table's sha256, packed doubles, flags)"},
     {NULL, NULL, 0, NULL}};
 

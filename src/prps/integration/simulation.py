@@ -92,6 +92,16 @@ def state_problem(t: float, x: np.ndarray, mode: Mode | None = None) -> str | No
     return None
 
 
+def suspect(X: np.ndarray) -> np.ndarray:
+    """Rows of X (n, 24) that :func:`state_problem` may refuse (a superset: the batched engine
+    asks it about these only)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        v = X[:, [INDEX["dx0"], INDEX["dy0"], INDEX["dz0"]]]
+        return (~np.isfinite(X).all(axis=1) | (X[:, INDEX["L_riser"]] < MIN_RISER_LENGTH)
+                | (np.abs(X[:, :8]) > MAX_ANGLE).any(axis=1)
+                | (np.einsum("ij,ij->i", v, v) > (MAX_SPEED * (1 - 1e-9)) ** 2))
+
+
 class _Problem:
     """The model as the hybrid integrator's problem, with the state guard."""
 
@@ -141,28 +151,11 @@ def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = N
     sol = integrate.integrate(_Problem(model), x0, mode0, t_end, sim["dt"], sim["integrator"],
                               sim["rtol"], sim["atol"], max_evaluations=sim["max_evaluations"],
                               progress=progress)
-    t_last = sol.t[-1]
-    final = sol.modes[-1]
-    events = [(n, te) for n, te in model.schedule.times(final.t_stretch).items() if te <= t_last]
-    events = sorted(events + sol.events, key=lambda e: e[1])
+    events, outcome, reason = classify(model, sol.status, sol.message, sol.events, sol.t[-1],
+                                       sol.modes[-1], sol.last_sane, t_end)
     result = Result(model.case.name, sol.t, sol.x, events, sol.status, sol.message, sol.nfev,
-                    sol.wall_time, modes=sol.modes, switches=sol.switches, last_sane=sol.last_sane)
-    if sol.status == "event" and sol.message == "splashdown":
-        undeployed = model.deployment.enabled and not final.stretched
-        result.outcome = "landed_undeployed" if undeployed else "landed"
-    elif sol.status == "event":
-        result.outcome = sol.message  # recontact
-        result.reason = _recontact_text(model, sol)
-    elif sol.status == "complete":
-        result.outcome = "airborne"
-        result.reason = f"t_end = {t_end:g} s reached before splashdown"
-    elif sol.status == "interrupted":
-        result.outcome = "interrupted"
-        result.reason = sol.message
-    else:
-        result.outcome = "numerical_failure"
-        result.reason = sol.message + ("; " + _last_sane_text(model, sol.last_sane)
-                                       if sol.last_sane else "")
+                    sol.wall_time, modes=sol.modes, switches=sol.switches, last_sane=sol.last_sane,
+                    outcome=outcome, reason=reason)
     if with_series:
         ok = np.all(np.isfinite(sol.x), axis=1)  # a failed run's last state may be non-finite
         keep = np.flatnonzero(ok)
@@ -172,9 +165,29 @@ def simulate(model: Model, t_end: float | None = None, x0: np.ndarray | None = N
     return result
 
 
-def _recontact_text(model: Model, sol) -> str:
-    t = sol.t[-1]
-    what = "the pack" if sol.modes[-1].deploying else "the parachute (its confluence point)"
+def classify(model: Model, status: str, message: str, found: list[tuple[str, float]],
+             t_last: float, final: Mode, last_sane: tuple | None, t_end: float
+             ) -> tuple[list[tuple[str, float]], str, str]:
+    """How an integration ended (its status and message, the events it found, its last time
+    and mode, its last sane state) as a run's events (with the schedule's), outcome and reason;
+    the same for one run (:func:`simulate`) and a study's lanes (:mod:`prps.integration.lanes`)."""
+    events = [(n, te) for n, te in model.schedule.times(final.t_stretch).items() if te <= t_last]
+    events = sorted(events + list(found), key=lambda e: e[1])
+    if status == "event" and message == "splashdown":
+        undeployed = model.deployment.enabled and not final.stretched
+        return events, "landed_undeployed" if undeployed else "landed", ""
+    if status == "event":  # recontact
+        return events, message, _recontact_text(model, t_last, final)
+    if status == "complete":
+        return events, "airborne", f"t_end = {t_end:g} s reached before splashdown"
+    if status == "interrupted":
+        return events, "interrupted", message
+    return events, "numerical_failure", message + (
+        "; " + _last_sane_text(model, last_sane) if last_sane else "")
+
+
+def _recontact_text(model: Model, t: float, final: Mode) -> str:
+    what = "the pack" if final.deploying else "the parachute (its confluence point)"
     return (f"{what} came back within {model.deployment.recontact_distance:g} m of the riser "
             f"attachment or the payload's body at t = {t:.6g} s")
 

@@ -43,6 +43,12 @@ def _span(body: str) -> slice:
     return slice(i, i + n)
 
 
+def switch_value(sin_middle):
+    """The chart-switch event's value from the sine of the middle angle (a number or an array):
+    positive past +-SWITCH_DEG."""
+    return abs(sin_middle) - SWITCH_SIN
+
+
 def middle_index(k: int) -> int:
     """Index in q of body k's middle angle (its chart is singular at +-90 deg)."""
     return layout.ANGLE_SPANS[BODIES[k]][0] + 1

@@ -84,15 +84,15 @@ class Deployment:
         """Deployed length at line stretch, L0 + L1."""
         return self.L0 + self.L1
 
-    # ----- events -------------------------------------------------------------------------
+    # ----- events (the values are :func:`event_values`, shared with prps.integration.lanes) ---
     def stretch_function(self, t: float, x: np.ndarray) -> float:
-        return float(x[_L] - self.L_full)
+        return float(event_values(x, self)["line_stretch"])
 
     def riser_out_function(self, t: float, x: np.ndarray) -> float:
-        return float(x[_L] - self.L0)
+        return float(event_values(x, self)["riser_out"])
 
     def lines_out_function(self, t: float, x: np.ndarray) -> float:
-        return float(x[_L] - self.L0 - self.L_lines)
+        return float(event_values(x, self)["lines_out"])
 
     def snatch_end_function(self, t: float, x: np.ndarray) -> float:
         return float(x[_DL])
@@ -112,10 +112,26 @@ class Deployment:
         def f(t: float, x: np.ndarray) -> float:
             x2 = charts.dcm(1, chart, x[s2])[0]  # x_B2 in B1: the first row of B2_C_B1
             p = r_J1 + x[_L] * x2
-            body = max(math.hypot(p[1], p[2]) - (R + d), abs(p[0]) - (H + d))
-            return float(min(x[_L] - d, body))
+            return float(recontact_value(p[0], p[1], p[2], x[_L], d, R, H, math.hypot, max, min))
 
         return f
+
+
+def event_values(x: np.ndarray, dep) -> dict[str, np.ndarray]:
+    """The payout events' values at states x (..., 24); ``dep`` a :class:`Deployment` or any
+    object with L0, L_lines, L_full (numbers, or arrays that broadcast with x[..., 0])."""
+    L = x[..., _L]
+    return {"riser_out": L - dep.L0, "lines_out": L - dep.L0 - dep.L_lines,
+            "line_stretch": L - dep.L_full}
+
+
+def recontact_value(p0, p1, p2, L, d, R, H, hypot=np.hypot, maximum=np.maximum,
+                    minimum=np.minimum):
+    """The recontact function (:meth:`Deployment.recontact_function`) of the line's end
+    p = (p0, p1, p2) in B1 at distance L from J1: numbers with ``math.hypot, max, min``, arrays
+    with NumPy's (the default)."""
+    body = maximum(hypot(p1, p2) - (R + d), abs(p0) - (H + d))
+    return minimum(L - d, body)
 
 
 def to_flight(model, t: float, x: np.ndarray, mode: Mode) -> tuple[np.ndarray, Mode]:

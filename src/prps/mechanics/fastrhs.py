@@ -35,7 +35,7 @@ from prps_generated import layout
 from prps_generated import params as table
 
 __all__ = ["FastRhs", "NoCompilerError", "bind", "build_library", "fast_rhs", "source",
-           "CompileError", "mode_args"]
+           "CompileError", "mode_args", "lanes", "DIAGNOSTICS", "singular_text"]
 
 N_X = 2 * len(layout.Q_NAMES)
 _F8 = np.dtype(float)
@@ -298,11 +298,48 @@ class FastRhs:
         self.last_status = status
         if not self._raise_singular:
             return
-        bad = np.flatnonzero(status)
-        code = int(status[bad[0]])
-        raise np.linalg.LinAlgError(f"Singular matrix: {_STATUS_TEXT.get(code, code)} at "
-                                    f"{bad.size} of {status.size} state(s), first at index "
-                                    f"{bad[0]}")
+        raise np.linalg.LinAlgError(singular_text(status))
+
+
+def singular_text(status: np.ndarray) -> str:
+    """The error of an evaluation whose per-state codes are ``status`` (some non-zero)."""
+    bad = np.flatnonzero(status)
+    code = int(status[bad[0]])
+    return (f"Singular matrix: {_STATUS_TEXT.get(code, code)} at {bad.size} of {status.size} "
+            f"state(s), first at index {bad[0]}")
+
+
+#: what :func:`lanes` writes per state into ``dg``: the loads kernel's diagnostics (prps_rhs.c's
+#: PRPS_NDIAG, in the order of codegen.models' loads outputs)
+DIAGNOSTICS = ("tension", "alpha_pay", "q_pay", "alpha_par", "q_par", "wake", "aero_pay",
+               "aero_par")
+
+
+def has_lanes() -> bool:
+    """Whether :func:`lanes` can be had here (a C compiler and Python's headers)."""
+    try:
+        return _load_ext() is not None
+    except NoCompilerError:
+        return False
+
+
+def lanes():
+    """The extension's ``lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads)``, for a
+    study's lanes (:mod:`prps.integration.lanes`): lane i of n in the context and mode of the
+    compiled callable ``rhs[i]`` (:meth:`FastRhs.bound`, a list).
+
+    With ``h``: one classical RK4 step of each lane from ``(t[i], x[i])`` with ``k[i] = f(t, x)``
+    by ``h[i]`` to ``t1[i]`` (the operations of :func:`prps.integration.integrate.rk4_step`, in
+    its order), into ``x1``, ``k1 = f(t1, x1)`` (n, 24), ``dg`` (n, len(DIAGNOSTICS)): the loads
+    diagnostics of (t1, x1); ``pre`` (n,) int32: a singular matrix in a stage (k2, k3, k4),
+    ``post``: in k1. With ``t``, ``h``, ``k``, ``pre`` None: ``k1 = f(t1, x1)`` only (``dg``
+    may be None). Every lane's numbers are bit for bit the one-state call's. Raises
+    NoCompilerError where there is no extension."""
+    ext = _load_ext()
+    if ext is None:
+        raise NoCompilerError("prps.mechanics.fastrhs: the batched engine needs the CPython "
+                              "extension (Python's headers)")
+    return ext.lanes
 
 
 def fast_rhs(model, threads: int | None = None, singular: str = "raise") -> FastRhs | None:

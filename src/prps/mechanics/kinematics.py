@@ -131,9 +131,19 @@ def build_library(source: str | None = None) -> Path | None:
 
     Returns None when there is no C compiler. Raises :class:`CompileError` if compilation fails.
     """
-    if source is None:
+    if source is not None:
+        return compile_cached(source, "prps_kinematics", _KIN_FLAGS)
+    key = (os.environ.get("CC"), os.environ.get("PATH"), str(_cache_dir()))
+    lib = _built.get(key)  # a study builds thousands of models: hash the source once
+    if lib is None or not lib.exists():
         source = resources.files("prps_generated").joinpath("kinematics.c").read_text()
-    return compile_cached(source, "prps_kinematics", ["-O2", "-fPIC", "-shared", "-std=c99"])
+        lib = _built[key] = compile_cached(source, "prps_kinematics", _KIN_FLAGS)
+    return lib
+
+
+_KIN_FLAGS = ["-O2", "-fPIC", "-shared", "-std=c99"]
+_built: dict[tuple, Path | None] = {}
+_kernels: dict[tuple, _CKernel] = {}
 
 
 class _CKernel:
@@ -189,4 +199,7 @@ def kernel(backend: str = "numpy", charts: tuple[int, ...] = PAPER_CHARTS
                           RuntimeWarning, stacklevel=2)
             _warned_no_compiler = True
         return lambda q, u, p: numpy_kernel(q, u, p, charts)
-    return _CKernel(lib, charts)
+    k = _kernels.get((lib, charts))
+    if k is None:
+        k = _kernels[(lib, charts)] = _CKernel(lib, charts)
+    return k

@@ -474,7 +474,7 @@ class Model:
                             jump=lambda t, x, m=mode: to_flight(self, t, x, m)))
         for k in range(len(mode.charts)):
             i = charts.middle_index(k)
-            ev.append(Event(f"chart_{k}", lambda t, x, i=i: abs(math.sin(x[i])) - charts.SWITCH_SIN,
+            ev.append(Event(f"chart_{k}", lambda t, x, i=i: charts.switch_value(math.sin(x[i])),
                             direction=1.0, record=False,
                             jump=lambda t, x, k=k, m=mode: _switch(x, m, k)))
         return tuple(ev)

@@ -34,11 +34,15 @@ from typing import Any
 
 import numpy as np
 
+from prps.integration import lanes
 from prps.integration.simulation import OUTCOMES as RUN_OUTCOMES
 from prps.integration.simulation import simulate
 from prps.io import outdir as od
+from prps.io import writers
 from prps.io.case import Case, CaseError, validate
+from prps.mechanics import fastrhs
 from prps.mechanics.model import Model
+from prps.mechanics.state import INDEX
 from prps.studies import dispersion
 
 PARTIAL = ".prps-partial"  # a study in progress: study.json, runs.csv, nominal.npz
@@ -48,6 +52,11 @@ STUDY_FIGURES = ("footprint.png", "peaks.png")
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 PARENT_POLL_S = 0.5  # how often a worker looks for its parent where prctl is missing
 
+#: the series a run's row gives the largest value of, and their columns
+PEAK_SERIES = lanes.PEAKS
+PEAK_COLUMNS = ("peak_riser_tension_N", "peak_payload_aero_load_N", "max_alpha_pay_deg",
+                "max_alpha_par_deg")
+LANES = 64  # runs a batched worker integrates at once (its lanes)
 PHASE_EVENTS = ("line_stretch", "snatch", "reefed_open", "reef_cut", "full_open", "splashdown")
 OUTCOMES = ("landing_east_m", "landing_north_m", "landing_t_s", "peak_riser_tension_N",
             "peak_riser_tension_t_s", "peak_payload_aero_load_N", "max_alpha_pay_deg",
@@ -64,17 +73,48 @@ def _merge(raw: dict[str, Any], over: dict[str, dict[str, Any]]) -> dict[str, An
     return out
 
 
-def run_one(case: Case, dispersions, seed: int, run: int, backend: str) -> dict[str, Any]:
-    """One run: its drawn inputs, how it ended (``outcome``, and ``reason`` unless it landed) and
-    its figures (NaN where the run has none)."""
+def _drawn(case: Case, dispersions, seed: int, run: int, backend: str
+           ) -> tuple[dict[str, Any], Model | None]:
+    """Run ``run``'s row with its drawn inputs (figures NaN) and its model, or None with the
+    row marked ``invalid_input`` when the draw is not a valid case."""
     values, over = dispersion.draw(case, dispersions, seed, run)
     row: dict[str, Any] = {"run": run, "outcome": "", "reason": ""}
     row.update({f"in:{k}": v for k, v in values.items()})
     row.update({k: math.nan for k in OUTCOMES})
     try:
-        model = Model(validate(_merge(case.raw(), over), case.source), backend=backend)
+        return row, Model(validate(_merge(case.raw(), over), case.source), backend=backend)
     except CaseError as e:
         row["outcome"], row["reason"] = "invalid_input", str(e).split(": ", 1)[-1]
+        return row, None
+
+
+def _fill(row: dict[str, Any], outcome: str, reason: str, events: list[tuple[str, float]],
+          peaks: dict[str, float] | None, peak_tension_t: float,
+          landing: tuple[float, float] | None) -> dict[str, Any]:
+    """A run's row from how it ended, its events, the largest value of each series of
+    :data:`PEAK_SERIES` over its states (None: it has none) and its landing point (east, north)."""
+    row["outcome"], row["reason"] = outcome, reason
+    if peaks is not None:
+        for name, key in zip(PEAK_COLUMNS, PEAK_SERIES, strict=True):
+            row[name] = float(peaks[key])
+        row["peak_riser_tension_t_s"] = float(peak_tension_t)
+    ev = dict(events)
+    for e in PHASE_EVENTS:
+        row[f"{e}_t_s"] = float(ev.get(e, math.nan))
+    if "splashdown" in ev and landing is not None:
+        row["landing_east_m"], row["landing_north_m"] = map(float, landing)
+        row["landing_t_s"] = float(ev["splashdown"])
+    return row
+
+
+def run_one(case: Case, dispersions, seed: int, run: int, backend: str) -> dict[str, Any]:
+    """One run on the one-run engine (``--no-batch``): its drawn inputs, how it ended
+    (``outcome``, and ``reason`` unless it landed) and its figures (NaN where the run has none).
+
+    The figures are over the states the run recorded, up to its last sane state if it failed
+    (the state a guard refused is not one of the run's)."""
+    row, model = _drawn(case, dispersions, seed, run, backend)
+    if model is None:
         return row
     try:
         with np.errstate(all="ignore"):  # a diverging run is recorded as failed, not warned about
@@ -82,35 +122,68 @@ def run_one(case: Case, dispersions, seed: int, run: int, backend: str) -> dict[
     except (ArithmeticError, ValueError) as e:
         row["outcome"], row["reason"] = "numerical_failure", f"{type(e).__name__}: {e}"
         return row
-    row["outcome"], row["reason"] = res.outcome, res.reason
     s, t = res.series, res.t
-    ok = np.flatnonzero(np.all(np.isfinite(res.x), axis=1))
-    if res.outcome == "numerical_failure" and len(ok) > 1:
-        ok = ok[:-1]  # the state the guard refused is not a figure of the run
-    if len(ok):
-        s = {k: np.asarray(v)[ok] for k, v in s.items()}
-        t = t[ok]
-        for name, key in (("peak_riser_tension_N", "riser_tension"),
-                          ("peak_payload_aero_load_N", "payload_aero_load"),
-                          ("max_alpha_pay_deg", "alpha_pay_deg"), ("max_alpha_par_deg", "alpha_par_deg")):
+    keep = np.all(np.isfinite(res.x), axis=1)
+    if res.outcome == "numerical_failure" and res.last_sane is not None:
+        keep &= t <= res.last_sane[0]
+    peaks, t_peak, landing = None, math.nan, None
+    if keep.any():
+        s = {k: np.asarray(v)[keep] for k, v in s.items()}
+        peaks = {}
+        for key in PEAK_SERIES:
             i = int(np.argmax(s[key]))
-            row[name] = float(s[key][i])
-            if name == "peak_riser_tension_N":
-                row["peak_riser_tension_t_s"] = float(t[i])
-    events = dict(res.events)
-    for e in PHASE_EVENTS:
-        row[f"{e}_t_s"] = float(events.get(e, math.nan))
-    if "splashdown" in events:
-        row["landing_east_m"], row["landing_north_m"] = float(s["O1_east"][-1]), float(s["O1_north"][-1])
-        row["landing_t_s"] = float(events["splashdown"])
-    return row
+            peaks[key] = s[key][i]
+            if key == "riser_tension":
+                t_peak = t[keep][i]
+        landing = (s["O1_east"][-1], s["O1_north"][-1])
+    return _fill(row, res.outcome, res.reason, res.events, peaks, t_peak, landing)
 
 
-def run_batch(job: tuple[str, str, int, tuple[int, ...], str]) -> list[dict[str, Any]]:
-    """Worker entry point: (raw case JSON, source, seed, run numbers, backend) -> rows."""
-    raw_json, source, seed, runs, backend = job
+def _landing(model: Model, x: np.ndarray) -> tuple[float, float]:
+    """East and north of the payload's mass centre O1 = (x0, y0, z0) at state x, as
+    prps.integration.outputs.series gives them."""
+    c, s = np.cos(model.wind.azimuth), np.sin(model.wind.azimuth)
+    y, z = x[INDEX["y0"]], x[INDEX["z0"]]
+    return y * c + z * s, -y * s + z * c
+
+
+def run_lanes(case: Case, dispersions, seed: int, runs: tuple[int, ...],
+              slots: int = LANES) -> list[dict[str, Any]]:
+    """Runs on the batched engine (:mod:`prps.integration.lanes`), ``slots`` at once; the same
+    rows as :func:`run_one` (a run that cannot run in a lane runs there), in run order."""
+    rows: dict[int, dict[str, Any]] = {}
+
+    def jobs():
+        for r in runs:
+            row, model = _drawn(case, dispersions, seed, r, "c")
+            if model is None:
+                rows[r] = row
+            elif not lanes.supported(model):
+                rows[r] = run_one(case, dispersions, seed, r, "c")
+            else:
+                yield (r, row), model
+
+    for res in lanes.run(jobs(), slots):
+        r, row = res.key
+        if res.status == "exception":  # as run_one: an exception stops the run, no figures
+            row["outcome"], row["reason"] = "numerical_failure", res.message
+            rows[r] = row
+        else:
+            rows[r] = _fill(row, res.outcome, res.reason, res.events, res.peaks,
+                            res.peak_tension_t, _landing(res.model, res.x_last))
+    return [rows[r] for r in runs]
+
+
+def run_batch(job: tuple[str, str, int, tuple[int, ...], str, bool]) -> list[dict[str, Any]]:
+    """Worker entry point: (raw case JSON, source, seed, run numbers, backend, batched) -> rows.
+
+    Batched (the default with the C backend): the runs in the lanes of
+    :mod:`prps.integration.lanes`; else one at a time (:func:`run_one`)."""
+    raw_json, source, seed, runs, backend, batched = job
     case = validate(json.loads(raw_json), source)
     disp = dispersion.parse(case)
+    if batched and backend == "c" and fastrhs.has_lanes():
+        return run_lanes(case, disp, seed, runs)
     return [run_one(case, disp, seed, r, backend) for r in runs]
 
 
@@ -182,6 +255,8 @@ class Study:
     workers: int = 1
     scheduler: str | None = None
     backend: str = "c"
+    batched: bool = True  # the batched engine (prps.integration.lanes); False: --no-batch
+    keep: tuple[int, ...] = ()  # runs whose full series are written, to series/run_<n>/
 
     def __post_init__(self) -> None:
         self.dispersions = dispersion.parse(self.case)
@@ -191,6 +266,13 @@ class Study:
     def columns(self) -> list[str]:
         return (["run", "outcome", "reason"] + [f"in:{d.key}" for d in self.dispersions]
                 + list(OUTCOMES))
+
+    @property
+    def engine(self) -> str:
+        """"batched" (prps.integration.lanes) or "one at a time" (``--no-batch``, or the NumPy
+        backend, or no C extension here)."""
+        return "batched" if self.batched and self.backend == "c" and fastrhs.has_lanes() \
+            else "one at a time"
 
     def identity(self) -> dict[str, Any]:
         digest = hashlib.sha256(self.case.raw_json.encode()).hexdigest()
@@ -217,6 +299,8 @@ class Study:
         Raises :class:`prps.io.outdir.OutputError` before any run if the folder holds a file prps
         did not write at one of the study's names."""
         check_output(self.outdir)
+        for r in self.keep:
+            writers.check_output(self.series_dir(r))
         part = self.outdir / PARTIAL
         ident = self.identity()
         copied = False
@@ -233,7 +317,7 @@ class Study:
                 raise CaseError(f"{where}: --resume of a different study (case, seed or inputs differ)")
         part.mkdir(parents=True, exist_ok=True)
         meta = json.dumps({**ident, "runs": self.runs, "batch_size": self.batch_size,
-                           "backend": self.backend}, indent=2) + "\n"
+                           "backend": self.backend, "engine": self.engine}, indent=2) + "\n"
         (part / "study.json").write_text(meta)
         self._nominal(part)
         path = part / "runs.csv"
@@ -245,16 +329,40 @@ class Study:
             writer = csv.writer(fh)
             if new_file:
                 writer.writerow(self.columns)
-            for rows in self._execute(batches, progress):
+            counts = dict.fromkeys(RUN_KINDS, 0)
+            if progress:
+                progress(len(done), self.runs, counts)
+            for rows in self._execute(batches):
                 for row in rows:
+                    counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
                     writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
                     done[row["run"]] = {c: _fmt(row.get(c, "")) for c in self.columns}
                 fh.flush()
                 os.fsync(fh.fileno())
+                if progress:
+                    progress(len(done), self.runs, counts)
         ordered = [done[r] for r in sorted(done) if r < self.runs]
         self._write(ordered, meta, part)
         _discard(part)
+        for r in self.keep:
+            self.write_series(r)
         return ordered
+
+    def series_dir(self, run: int) -> Path:
+        """Where run ``run``'s full series go (``--keep-series``, ``--keep-run``)."""
+        return self.outdir / "series" / f"run_{run:06d}"
+
+    def write_series(self, run: int) -> Path:
+        """Run ``run`` again from its drawn inputs on the one-run engine, with its full series,
+        into :meth:`series_dir` (the files of ``prps run -o``). Its trajectory is the study's
+        bit for bit (the batched engine steps each run as the one-run engine does)."""
+        _, model = _drawn(self.case, self.dispersions, self.seed, run, self.backend)
+        if model is None:
+            raise CaseError(f"{self.case.source}: run {run}'s drawn inputs are not a valid case "
+                            "(no series to keep)")
+        with np.errstate(all="ignore"):
+            res = simulate(model)
+        return writers.write_run(self.series_dir(run), res, model.case, self.backend)
 
     def _resume_from_written(self, part: Path) -> bool:
         """--resume without a study in progress: go on from the study written in the folder
@@ -298,15 +406,10 @@ class Study:
         np.savez(tmp, **{k: res.series[k] for k in ("t", "O1_east", "O1_north", "O1_x")})
         os.replace(tmp, path)
 
-    def _execute(self, batches, progress):
-        jobs = [(self.case.raw_json, self.case.source, self.seed, b, self.backend) for b in batches]
-        n_runs = sum(len(b) for b in batches)
-        finished = 0
-        for rows in self._batches(jobs):
-            finished += len(rows)
-            if progress:
-                progress(finished, n_runs)
-            yield rows
+    def _execute(self, batches):
+        jobs = [(self.case.raw_json, self.case.source, self.seed, b, self.backend, self.batched)
+                for b in batches]
+        yield from self._batches(jobs)
 
     def _batches(self, jobs):
         """Each batch's rows as it finishes, on the chosen engine."""
@@ -438,18 +541,36 @@ def statistics(rows: list[dict[str, str]]) -> dict[str, Any]:
 
 
 class RunsProgress:
-    """Runs done and runs per second, on stderr when it is a terminal."""
+    """A study's progress line on stderr (when it is a terminal): runs done of the total, runs
+    per second, the time left at that rate, and how the runs so far ended.
 
-    def __init__(self, enabled: bool | None = None) -> None:
+    ``progress(done, total, counts)``, counts of the runs finished by this process by outcome."""
+
+    def __init__(self, enabled: bool | None = None, stream=None) -> None:
         self.start = time.perf_counter()
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.stream = stream or sys.stderr
+        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.first: int | None = None  # runs done when this process started (a resumed study)
 
-    def __call__(self, done: int, total: int) -> None:
+    def line(self, done: int, total: int, counts: dict[str, int] | None = None,
+             wall: float | None = None) -> str:
+        """The progress line (without the carriage return)."""
+        if self.first is None:
+            self.first = done
+        wall = time.perf_counter() - self.start if wall is None else wall
+        rate = (done - self.first) / max(wall, 1e-9)
+        left = (total - done) / rate if rate > 0 else math.inf
+        eta = "--" if not math.isfinite(left) else (
+            f"{left:.0f} s" if left < 120 else f"{left / 60:.1f} min")
+        ends = ", ".join(f"{k} {v}" for k, v in (counts or {}).items() if v)
+        return (f"{done}/{total} runs  {rate:.1f} runs/s  {eta} left"
+                + (f"  ({ends})" if ends else ""))
+
+    def __call__(self, done: int, total: int, counts: dict[str, int] | None = None) -> None:
         if self.enabled:
-            dt = time.perf_counter() - self.start
-            sys.stderr.write(f"\r{done}/{total} runs  {done / max(dt, 1e-9):.2f} runs/s")
-            sys.stderr.flush()
+            self.stream.write("\r" + self.line(done, total, counts) + "\033[K")
+            self.stream.flush()
 
     def close(self) -> None:
         if self.enabled:
-            sys.stderr.write("\n")
+            self.stream.write("\n")

@@ -1,0 +1,455 @@
+"""Many runs at once: a study's runs integrated together, each in a *lane* with its own model
+(its dispersed parameters), mode, clock, events and guards.
+
+A lane does what :func:`prps.integration.integrate.integrate` does for one run with the
+fixed-step RK4, on the same numbers in the same order:
+
+* the steps: each lane its own step ``dt``, shortened to land on its own breakpoints (the
+  reef cut and disreef times after its own line stretch) and its ``t_end``;
+* the right-hand side of all lanes in one C call per stage (:func:`prps.mechanics.fastrhs.lanes`:
+  each state in its own model's context and mode, bit for bit the one-state call);
+* the guards (:func:`prps.integration.simulation.state_problem`), the evaluation cap and the
+  singular-matrix stop at every step;
+* the event values of all lanes in NumPy (the same functions as the events' own,
+  :func:`prps.mechanics.deployment.event_values`, :func:`~prps.mechanics.deployment.recontact_value`,
+  :func:`prps.mechanics.charts.switch_value`); a lane whose event crossed is handed to the one-run
+  code: the crossing located on the step's Hermite interpolant, the step redone to it, the jump.
+
+So a lane's trajectory is the one-run engine's, bit for bit (``tests/test_lanes.py``). A lane
+keeps only what a study's table needs, updated at every state the one-run engine would record:
+the peaks of the riser tension and the payload's aerodynamic load, the largest angles of attack,
+the events, how it ended and its last state. The peaks come from the C loads kernel's
+diagnostics of the state (computed with its derivative), where the one-run engine takes them
+from the NumPy series: the same generated expressions in two backends, equal to about 1e-15
+relative (``tests/test_models.py``).
+
+A lane that ends (splashdown, recontact, t_end, a guard) frees its slot for the next run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from prps.integration import integrate, simulation
+from prps.mechanics import charts, fastrhs
+from prps.mechanics.deployment import event_values, recontact_value
+from prps.mechanics.mode import N_BODIES, Mode
+from prps.mechanics.model import Model
+from prps.mechanics.state import INDEX, N_DOF
+from prps_generated import layout
+
+N_X = 2 * N_DOF
+#: the event of each column of the lanes' event values (a lane's mode has some of them)
+SLOTS = ("splashdown", "recontact", "riser_out", "lines_out", "line_stretch", "snatch") + tuple(
+    f"chart_{k}" for k in range(N_BODIES))
+_SLOT = {name: j for j, name in enumerate(SLOTS)}
+#: what a lane keeps the largest value of, over every state of the run
+PEAKS = ("riser_tension", "payload_aero_load", "alpha_pay_deg", "alpha_par_deg")
+_DIAG = [fastrhs.DIAGNOSTICS.index(n) for n in ("tension", "aero_pay", "alpha_pay", "alpha_par")]
+_X0, _L, _DL = INDEX["x0"], INDEX["L_riser"], INDEX["dL_riser"]
+_S2 = slice(layout.ANGLE_SPANS[layout.BODIES[1]][0], sum(layout.ANGLE_SPANS[layout.BODIES[1]]))
+_MIDDLE = [charts.middle_index(k) for k in range(N_BODIES)]
+
+
+@dataclass
+class LaneResult:
+    """How one run ended, and its figures.
+
+    ``status``, ``message``, ``found`` (recorded events), ``last_sane`` as
+    :class:`prps.integration.integrate.Solution`'s; ``events``, ``outcome``, ``reason`` as
+    :class:`prps.integration.simulation.Result`'s; ``peaks`` the largest value of each of
+    :data:`PEAKS` (NaN if the run has no state, an exception stopped it), ``peak_tension_t``
+    when the tension peaked; ``x_last`` the last state (the one refused if a guard stopped it).
+    """
+
+    key: Any
+    model: Model
+    status: str
+    message: str
+    t_last: float
+    x_last: np.ndarray
+    mode_last: Mode
+    found: list = field(default_factory=list)
+    switches: list = field(default_factory=list)
+    last_sane: tuple | None = None
+    nfev: int = 0
+    peaks: dict[str, float] = field(default_factory=dict)
+    peak_tension_t: float = math.nan
+    events: list = field(default_factory=list)
+    outcome: str = ""
+    reason: str = ""
+
+
+def supported(model: Model) -> bool:
+    """The model can run in a lane: the C backend, the fixed-step RK4."""
+    return model._fast is not None and model.case["simulation"]["integrator"] == "rk4"
+
+
+class _Lane:
+    """One run's own part: its model, mode, events, breakpoints and bookkeeping."""
+
+    def __init__(self, key: Any, model: Model) -> None:
+        self.key, self.model = key, model
+        sim = model.case["simulation"]
+        self.t_end, self.dt, self.cap = float(sim["t_end"]), float(sim["dt"]), sim["max_evaluations"]
+        x0, mode0 = model.initial_state(), model.initial_mode()
+        x0, start = charts.settle(x0, mode0.charts)  # as simulation.simulate
+        self.x0 = x0
+        self.found: list[tuple[str, float]] = []
+        self.switches: list[tuple[str, float]] = []
+        self.nfev = 0
+        dep = model.deployment
+        self.par = np.array([dep.L0, dep.L_lines, dep.L_full, dep.recontact_distance,
+                             dep.body_radius, dep.body_half_length, *dep.r_J1])
+        self.enter(dataclasses.replace(mode0, charts=start), 0.0)
+
+    def enter(self, mode: Mode, t: float) -> None:  # integrate._Run.enter
+        self.mode = mode
+        self.f = self.model._fast.bound(mode)
+        self.events = tuple(self.model.events(mode))
+        self.active = np.zeros(len(SLOTS), dtype=bool)
+        self.active[[_SLOT[e.name] for e in self.events]] = True
+        self.stops = sorted({float(b) for b in self.model.breakpoints(mode) if t < b < self.t_end}
+                            | {self.t_end})
+
+    def next_stop(self, t: float) -> float:  # integrate._Run.next_stop
+        return next(s for s in self.stops if s > t + 1e-12 * max(1.0, abs(s)))
+
+    def fc(self, t: float, x: np.ndarray) -> np.ndarray:  # integrate._Counted
+        self.nfev += 1
+        if self.nfev > self.cap:
+            raise integrate.EvaluationCap(f"more than {self.cap:.3g} right-hand-side evaluations "
+                                          "([simulation] max_evaluations)")
+        return self.f(t, x)
+
+    def done(self, t: float) -> bool:  # the loop condition of integrate._rk4
+        return not t < self.t_end - 1e-12 * max(1.0, abs(self.t_end))
+
+
+def _cap_text(cap: float, t: float) -> str:
+    return (f"more than {cap:.3g} right-hand-side evaluations ([simulation] max_evaluations) "
+            f"after t = {t:.6g} s")
+
+
+def _singular_text(t: float) -> str:
+    return f"singular mass matrix ({fastrhs.singular_text(np.ones(1, np.intc))}) after t = {t:.6g} s"
+
+
+class _Engine:
+    """The lanes' arrays (rows 0..n-1 in use) and the lock-step RK4 over them."""
+
+    def __init__(self, slots: int, threads: int) -> None:
+        self.slots, self.threads = max(1, int(slots)), max(1, int(threads))
+        self.call = fastrhs.lanes()
+        s, ns = self.slots, len(SLOTS)
+        self.n = 0
+        self.lanes: list[_Lane] = []
+        self.rhs: list = []
+        self.T, self.STOP, self.DT, self.TEND = (np.zeros(s) for _ in range(4))
+        self.X, self.K = np.zeros((s, N_X)), np.zeros((s, N_X))
+        self.Xb, self.Kb = np.zeros((s, N_X)), np.zeros((s, N_X))  # a step's new X, K
+        self.G, self.ACT = np.zeros((s, ns)), np.zeros((s, ns), dtype=bool)
+        self.PAR = np.zeros((s, 9))
+        self.CR = np.zeros(s, dtype=int)  # the riser's chart (the recontact function's)
+        self.PK, self.PKT = np.zeros((s, len(PEAKS))), np.zeros(s)
+        self.NFEV, self.CAP = np.zeros(s), np.zeros(s)
+        self._rows = ("T", "STOP", "DT", "TEND", "X", "K", "G", "ACT", "PAR", "CR", "PK", "PKT",
+                      "NFEV", "CAP")
+
+    # ----- evaluations ------------------------------------------------------------------------
+    def _f(self, rhs: list, t: np.ndarray, x: np.ndarray, diag: bool = False):
+        """f, the diagnostics (or None) and the status of each lane's state."""
+        n = len(rhs)
+        dx = np.empty((n, N_X))
+        dg = np.empty((n, len(fastrhs.DIAGNOSTICS))) if diag else None
+        status = np.empty(n, dtype=np.intc)
+        self.call(rhs, None, None, np.ascontiguousarray(t, dtype=float), None, None,
+                  np.ascontiguousarray(x), dx, dg, None, status, self.threads)
+        return dx, dg, status
+
+    def _one(self, lane: _Lane, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """f and the diagnostics of one lane's state, counted (raises as the one-run engine)."""
+        lane.nfev += 1
+        if lane.nfev > lane.cap:
+            raise integrate.EvaluationCap(f"more than {lane.cap:.3g} right-hand-side evaluations "
+                                          "([simulation] max_evaluations)")
+        dx, dg, st = self._f([lane.f], np.array([t]), np.asarray(x, dtype=float)[None], True)
+        if st[0]:
+            raise np.linalg.LinAlgError(fastrhs.singular_text(st))
+        return dx[0], dg[0]
+
+    def _diag(self, lane: _Lane, t: float, x: np.ndarray) -> np.ndarray:
+        """The diagnostics of a state the run records but does not step from (not counted)."""
+        return self._f([lane.f], np.array([t]), np.asarray(x, dtype=float)[None], True)[1][0]
+
+    @staticmethod
+    def _peak_values(dg: np.ndarray) -> np.ndarray:
+        v = dg[..., _DIAG]
+        v[..., 2:] = np.degrees(v[..., 2:])  # as outputs.series: alpha_*_deg
+        return v
+
+    def _values(self, X: np.ndarray, PAR: np.ndarray, CR: np.ndarray, ACT: np.ndarray) -> np.ndarray:
+        """Every lane's event values at X (n, 24), NaN where its mode has no such event."""
+        G = np.empty((len(X), len(SLOTS)))
+        G[:, _SLOT["splashdown"]] = X[:, _X0]
+        L = X[:, _L]
+        for c in (0, 1):
+            sel = CR == c
+            if sel.any():
+                x2 = charts.dcm(1, c, X[sel][:, _S2])[:, 0, :]  # x_B2 in B1
+                p = PAR[sel, 6:9] + L[sel, None] * x2
+                G[sel, _SLOT["recontact"]] = recontact_value(
+                    p[:, 0], p[:, 1], p[:, 2], L[sel], PAR[sel, 3], PAR[sel, 4], PAR[sel, 5])
+        for name, v in event_values(X, SimpleNamespace(L0=PAR[:, 0], L_lines=PAR[:, 1],
+                                                       L_full=PAR[:, 2])).items():
+            G[:, _SLOT[name]] = v
+        G[:, _SLOT["snatch"]] = X[:, _DL]
+        for k, i in enumerate(_MIDDLE):
+            G[:, _SLOT[f"chart_{k}"]] = charts.switch_value(np.sin(X[:, i]))
+        return np.where(ACT, G, np.nan)
+
+    # ----- lanes in and out -------------------------------------------------------------------
+    def _set(self, j: int, lane: _Lane, t: float, x: np.ndarray, k: np.ndarray) -> None:
+        """Row j: lane at its accepted state (t, x) with f = k, in lane.mode."""
+        self.lanes[j], self.rhs[j] = lane, lane.f
+        self.T[j], self.X[j], self.K[j] = t, x, k
+        self.ACT[j], self.CR[j] = lane.active, lane.mode.charts[1]
+        self.G[j] = self._values(self.X[j:j + 1], self.PAR[j:j + 1], self.CR[j:j + 1],
+                                 self.ACT[j:j + 1])[0]
+        self.NFEV[j] = lane.nfev
+        if not lane.done(t):
+            self.STOP[j] = lane.next_stop(t)
+
+    def _start(self, key: Any, model: Model) -> LaneResult | None:
+        """A new lane in the next free row (None), or its result if it ends at once."""
+        lane = _Lane(key, model)
+        j = self.n
+        if j == len(self.lanes):
+            self.lanes.append(lane)
+            self.rhs.append(lane.f)
+        self.DT[j], self.TEND[j], self.CAP[j], self.PAR[j] = lane.dt, lane.t_end, lane.cap, lane.par
+        self.PK[j], self.PKT[j] = -np.inf, math.nan
+        try:
+            k, dg = self._one(lane, 0.0, lane.x0)
+        except (np.linalg.LinAlgError, integrate.EvaluationCap) as e:
+            what = f"singular mass matrix ({e})" if isinstance(e, np.linalg.LinAlgError) else str(e)
+            return self._result(lane, "failed", f"{what} after t = {0.0:.6g} s", 0.0, lane.x0,
+                                (0.0, lane.x0, lane.mode), None, math.nan)
+        self._peak(j, self._peak_values(dg), 0.0)
+        self.n += 1
+        self._set(j, lane, 0.0, lane.x0, k)
+        if lane.done(0.0):
+            return self._end(j, "complete", "", 0.0, lane.x0, None)
+        return None
+
+    def _peak(self, j: int, v: np.ndarray, t: float) -> None:
+        p = self.PK[j]
+        better = (v > p) | (np.isnan(v) & ~np.isnan(p))  # numpy.argmax: the first max, or NaN
+        self.PK[j] = np.where(better, v, p)
+        if better[0]:
+            self.PKT[j] = t
+
+    def _result(self, lane: _Lane, status: str, message: str, t_last: float, x_last: np.ndarray,
+                last_sane, peaks: np.ndarray | None, peak_t: float) -> LaneResult:
+        m = lane.model
+        events, outcome, reason = simulation.classify(
+            m, status, message, lane.found, t_last, lane.mode, last_sane, lane.t_end)
+        vals = (dict(zip(PEAKS, map(float, peaks), strict=True)) if peaks is not None
+                else dict.fromkeys(PEAKS, math.nan))
+        return LaneResult(lane.key, m, status, message, float(t_last), np.array(x_last),
+                          lane.mode, lane.found, lane.switches, last_sane, lane.nfev, vals,
+                          float(peak_t), events, outcome, reason)
+
+    def _end(self, j: int, status: str, message: str, t_last: float, x_last: np.ndarray,
+             last_sane) -> LaneResult:
+        """Lane j's result; its row is freed (the last row moves into it)."""
+        lane = self.lanes[j]
+        lane.nfev = int(self.NFEV[j]) if lane.nfev < self.NFEV[j] else lane.nfev
+        res = self._result(lane, status, message, t_last, x_last, last_sane, self.PK[j].copy(),
+                           self.PKT[j])
+        last = self.n - 1
+        if j != last:
+            for name in self._rows:
+                a = getattr(self, name)
+                a[j] = a[last]
+            self.lanes[j], self.rhs[j] = self.lanes[last], self.rhs[last]
+        self.n = last
+        return res
+
+    # ----- one step of every lane -------------------------------------------------------------
+    def step(self) -> list[LaneResult]:
+        n = self.n
+        T, X, K, STOP, DT = self.T[:n], self.X[:n], self.K[:n], self.STOP[:n], self.DT[:n]
+        # integrate._rk4's step size, lane by lane
+        h = np.minimum(DT, STOP - T)
+        h = np.where(STOP - (T + h) < 1e-9 * DT, STOP - T, h)
+        T1 = np.where(h == STOP - T, STOP, T + h)
+        X1, K1 = self.Xb[:n], self.Kb[:n]  # the other buffers: they become X, K
+        D1 = np.empty((n, len(fastrhs.DIAGNOSTICS)))
+        pre, post = np.empty(n, dtype=np.intc), np.empty(n, dtype=np.intc)
+        # integrate.rk4_step's stages in C (each lane's numbers the one-run engine's), then f(t1, x1)
+        self.call(self.rhs[:n], T.copy(), h, T1, X, K, X1, K1, D1, pre, post, self.threads)
+        NF = self.NFEV[:n]
+        cap_pre, cap_post = NF + 3 > self.CAP[:n], NF + 4 > self.CAP[:n]
+        sing_pre, sing_post = pre != 0, post != 0
+        guard = simulation.suspect(X1)
+        G1 = self._values(X1, self.PAR[:n], self.CR[:n], self.ACT[:n])
+        G0 = self.G[:n]
+        down, up = (G0 > 0) & (G1 <= 0), (G0 < 0) & (G1 >= 0)  # integrate._crossed
+        crossed = np.where(_DIRECTION < 0, down, up).any(axis=1)
+        special = cap_pre | sing_pre | guard | cap_post | sing_post | crossed
+        some = special.any()
+        # the lanes' states before the step, where the one-run code takes over
+        before = {j: (float(T[j]), X[j].copy(), K[j].copy(), G0[j].copy(), int(NF[j]))
+                  for j in np.flatnonzero(special)} if some else {}
+        # every lane steps (those taken over are set again below)
+        self.X, self.Xb, self.K, self.Kb = self.Xb, self.X, self.Kb, self.K
+        T[:], G0[:] = T1, G1
+        NF += 4
+        V, P = self._peak_values(D1), self.PK[:n]
+        better = (V > P) | (np.isnan(V) & ~np.isnan(P))  # numpy.argmax: the first max, or NaN
+        if some:
+            better &= ~special[:, None]
+        P[better] = V[better]
+        self.PKT[:n][better[:, 0]] = T1[better[:, 0]]
+        ended: list[tuple[int, tuple]] = []
+        for j, old in before.items():
+            flags = (cap_pre[j], sing_pre[j], guard[j], cap_post[j], sing_post[j])
+            ended.append((j, self._special(j, old, flags, float(T1[j]), X1[j].copy(),
+                                           K1[j].copy(), G1[j].copy(), D1[j])))
+        TEND = self.TEND[:n]
+        done = ~(T < TEND - 1e-12 * np.maximum(1.0, np.abs(TEND)))  # _Lane.done
+        if some:
+            done &= ~special
+        for j in np.flatnonzero(done):
+            ended.append((j, ("complete", "", float(T[j]), self.X[j].copy(), None)))
+        # the next breakpoint (_Lane.next_stop), for the lanes that reached theirs
+        reached = ~done & ~(STOP > T + 1e-12 * np.maximum(1.0, np.abs(STOP)))
+        if some:
+            reached &= ~special
+        for j in np.flatnonzero(reached):
+            STOP[j] = self.lanes[j].next_stop(float(T[j]))
+        out = []
+        for j, end in sorted((e for e in ended if e[1] is not None), key=lambda e: -e[0]):
+            out.append(self._end(j, *end))  # highest rows first: moving the last row is safe
+        return out
+
+    def _special(self, j, old, flags, t1, x1, k1, g1, d1):
+        """Lane j's step (from ``old`` = (t, x, k, g, evaluations) to (t1, x1, k1, g1, d1)) ended
+        other than plainly (a stop, an event): the one-run code's handling; returns how the lane
+        ended, or None if it goes on (its row set)."""
+        lane = self.lanes[j]
+        t, x, k, g0row, nf = old
+        lane.nfev = nf
+        here = (t, x, lane.mode)
+        stop = _stopped(lane, flags, here, t1, x1)
+        if stop is not None:
+            return stop
+        lane.nfev = nf + 4
+        g0 = [g0row[_SLOT[e.name]] for e in lane.events]
+        g1l = [g1[_SLOT[e.name]] for e in lane.events]
+        hit = integrate._first_crossing(
+            lane.events, g0, g1l, t, t1,
+            lambda s: integrate._hermite(t, x, k, t1, x1, k1, s))
+        if hit is None:  # a guard's suspicion only: the plain step (the row holds it)
+            self.NFEV[j] = lane.nfev
+            self._peak(j, self._peak_values(d1[None])[0], t1)
+            if lane.done(t1):
+                return ("complete", "", t1, x1.copy(), None)
+            if not self.STOP[j] > t1 + 1e-12 * max(1.0, abs(self.STOP[j])):
+                self.STOP[j] = lane.next_stop(t1)
+            return None
+        i, te = hit
+        last, xe = here, x
+        try:
+            with np.errstate(all="ignore"):
+                xe = integrate.rk4_step(lane.fc, t, x, te - t, k) if te > t else x
+                reason = simulation.state_problem(te, xe, lane.mode)
+                if reason:
+                    return ("failed", reason, te, xe, here)
+                e = lane.events[i]
+                (lane.found if e.record else lane.switches).append((e.name, te))
+                if e.terminal:
+                    self._peak(j, self._peak_values(self._diag(lane, te, xe)[None])[0], te)
+                    self.NFEV[j] = lane.nfev
+                    return ("event", e.name, te, xe, None)
+                if e.jump is not None:
+                    xe, mode = e.jump(te, xe)
+                    lane.enter(mode, te)
+                last = (te, xe, lane.mode)
+                ke, de = self._one(lane, te, xe)
+        except (np.linalg.LinAlgError, integrate.EvaluationCap) as err:
+            what = f"singular mass matrix ({err})" if isinstance(err, np.linalg.LinAlgError) else str(err)
+            self.NFEV[j] = lane.nfev
+            return ("failed", f"{what} after t = {last[0]:.6g} s", last[0], last[1], last)
+        except (ArithmeticError, ValueError) as err:  # as prps.studies.montecarlo.run_one
+            self.NFEV[j] = lane.nfev
+            return ("exception", f"{type(err).__name__}: {err}", te, xe, None)
+        self._peak(j, self._peak_values(de[None])[0], te)
+        self._set(j, lane, te, xe, ke)
+        if i < len(lane.events) and lane.events[i].name == e.name:
+            self.G[j, _SLOT[e.name]] = 0.0  # just crossed: not again from the located point
+        if lane.done(te):
+            return ("complete", "", te, xe, None)
+        return None
+
+
+def _stopped(lane: _Lane, flags, here: tuple, t1: float, x1: np.ndarray) -> tuple | None:
+    """The step's stop, in the one-run engine's order: the cap or a singular matrix in a stage,
+    the guard on x1, the cap or a singular matrix in f(t1, x1); None if it goes on."""
+    cap_pre, sing_pre, guard, cap_post, sing_post = flags
+    t, x, mode = here
+    if cap_pre:
+        return ("failed", _cap_text(lane.cap, t), t, x, here)
+    if sing_pre:
+        return ("failed", _singular_text(t), t, x, here)
+    if guard:
+        reason = simulation.state_problem(t1, x1, mode)
+        if reason:
+            return ("failed", reason, t1, x1.copy(), here)
+    if cap_post:
+        return ("failed", _cap_text(lane.cap, t), t, x, here)
+    if sing_post:
+        return ("failed", _singular_text(t), t, x, here)
+    return None
+
+
+#: each slot's crossing direction (-1 downward, +1 upward), as the model's events have them
+_DIRECTION = np.array([-1.0, -1.0, 1.0, 1.0, 1.0, -1.0] + [1.0] * N_BODIES)
+
+
+def run(jobs: Iterable[tuple[Any, Model]], slots: int = 64, threads: int = 1
+        ) -> Iterator[LaneResult]:
+    """Integrate the runs of ``jobs`` ((key, model) pairs, each model :func:`supported`), up to
+    ``slots`` at once; yield each run's :class:`LaneResult` as it ends (a finished run's slot
+    takes the next job)."""
+    eng = _Engine(slots, threads)
+    pending = iter(jobs)
+    more = True
+    with np.errstate(all="ignore"):  # a diverging lane is stopped by its guard, not warned about
+        while True:
+            while more and eng.n < eng.slots:
+                job = next(pending, None)
+                if job is None:
+                    more = False
+                    break
+                res = _checked_start(eng, *job)
+                if res is not None:
+                    yield res
+            if eng.n == 0:
+                return
+            yield from eng.step()
+
+
+def _checked_start(eng: _Engine, key: Any, model: Model) -> LaneResult | None:
+    if not supported(model):
+        raise ValueError("prps.integration.lanes: a lane needs the C backend and the rk4 "
+                         "integrator")
+    return eng._start(key, model)
