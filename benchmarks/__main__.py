@@ -331,7 +331,7 @@ def dispersion_runs(n: int, big: int) -> dict:
     from prps.studies.montecarlo import Study
 
     case = load("end_to_end_dispersed")
-    batch = min(montecarlo.LANES, max(1, n // 4))  # prps montecarlo's default for 2 workers
+    batch = montecarlo.default_batch_size(n, 2)  # prps montecarlo's default for 2 workers
     out: dict = {"runs": n, "batch_size": batch, "lanes_per_task": montecarlo.LANES}
 
     def study(tag, runs, **kw):

@@ -227,9 +227,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     case = load_case(path)
     if not dispersion.parse(case):
         raise CaseError(f"{path}: has no [dispersions] table (see docs/cases.md, Dispersions)")
-    # default: the batched engine's lanes full, and at least two tasks per worker to share
-    batch = args.batch_size if args.batch_size is not None else (
-        8 if args.no_batch else min(montecarlo.LANES, max(1, -(-args.runs // (2 * args.workers)))))
+    batch = args.batch_size if args.batch_size is not None else montecarlo.default_batch_size(
+        args.runs, args.workers, not args.no_batch)
     if args.runs < 1 or batch < 1 or args.workers < 1 or args.keep_series < 0:
         raise CaseError(f"{path}: --runs, --batch-size and --workers must be >= 1, "
                         "--keep-series >= 0")

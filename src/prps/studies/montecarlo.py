@@ -56,13 +56,21 @@ PARENT_POLL_S = 0.5  # how often a worker looks for its parent where prctl is mi
 PEAK_SERIES = lanes.PEAKS
 PEAK_COLUMNS = ("peak_riser_tension_N", "peak_payload_aero_load_N", "max_alpha_pay_deg",
                 "max_alpha_par_deg")
-LANES = 64  # runs a batched worker integrates at once (its lanes)
+LANES = 256  # runs a batched task integrates at once at most (its lanes)
 PHASE_EVENTS = ("line_stretch", "snatch", "reefed_open", "reef_cut", "full_open", "splashdown")
 OUTCOMES = ("landing_east_m", "landing_north_m", "landing_t_s", "peak_riser_tension_N",
             "peak_riser_tension_t_s", "peak_payload_aero_load_N", "max_alpha_pay_deg",
             "max_alpha_par_deg") + tuple(f"{e}_t_s" for e in PHASE_EVENTS)
 #: how a run can end: the simulation's outcomes, and a draw that is not a valid case
 RUN_KINDS = tuple(o for o in RUN_OUTCOMES if o != "interrupted") + ("invalid_input",)
+
+
+def default_batch_size(runs: int, workers: int, batched: bool = True) -> int:
+    """Runs per task: batched, the runs shared in two tasks per worker (at most :data:`LANES`),
+    so that every worker has lanes to fill; one at a time, 8."""
+    if not batched:
+        return 8
+    return min(LANES, max(1, -(-runs // (2 * max(1, workers)))))
 
 
 def _merge(raw: dict[str, Any], over: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -251,7 +259,7 @@ class Study:
     runs: int
     seed: int
     outdir: Path
-    batch_size: int = 8
+    batch_size: int | None = None  # runs per task (None: default_batch_size)
     workers: int = 1
     scheduler: str | None = None
     backend: str = "c"
@@ -261,6 +269,8 @@ class Study:
     def __post_init__(self) -> None:
         self.dispersions = dispersion.parse(self.case)
         self.outdir = Path(self.outdir)
+        if self.batch_size is None:
+            self.batch_size = default_batch_size(self.runs, self.workers, self.batched)
 
     @property
     def columns(self) -> list[str]:
