@@ -56,6 +56,7 @@ _DIAG = [fastrhs.DIAGNOSTICS.index(n) for n in ("tension", "aero_pay", "alpha_pa
 _X0, _L, _DL = INDEX["x0"], INDEX["L_riser"], INDEX["dL_riser"]
 _S2 = slice(layout.ANGLE_SPANS[layout.BODIES[1]][0], sum(layout.ANGLE_SPANS[layout.BODIES[1]]))
 _MIDDLE = [charts.middle_index(k) for k in range(N_BODIES)]
+_CHARTS = [_SLOT[f"chart_{k}"] for k in range(N_BODIES)]
 
 
 @dataclass
@@ -202,18 +203,21 @@ class _Engine:
         L = X[:, _L]
         for c in (0, 1):
             sel = CR == c
-            if sel.any():
-                x2 = charts.dcm(1, c, X[sel][:, _S2])[:, 0, :]  # x_B2 in B1
-                p = PAR[sel, 6:9] + L[sel, None] * x2
-                G[sel, _SLOT["recontact"]] = recontact_value(
-                    p[:, 0], p[:, 1], p[:, 2], L[sel], PAR[sel, 3], PAR[sel, 4], PAR[sel, 5])
+            if sel.all():
+                sel = slice(None)  # every lane in this chart: no copies
+            elif not sel.any():
+                continue
+            x2 = charts.dcm(1, c, X[sel, _S2])[:, 0, :]  # x_B2 in B1
+            p = PAR[sel, 6:9] + L[sel, None] * x2
+            G[sel, _SLOT["recontact"]] = recontact_value(
+                p[:, 0], p[:, 1], p[:, 2], L[sel], PAR[sel, 3], PAR[sel, 4], PAR[sel, 5])
         for name, v in event_values(X, SimpleNamespace(L0=PAR[:, 0], L_lines=PAR[:, 1],
                                                        L_full=PAR[:, 2])).items():
             G[:, _SLOT[name]] = v
         G[:, _SLOT["snatch"]] = X[:, _DL]
-        for k, i in enumerate(_MIDDLE):
-            G[:, _SLOT[f"chart_{k}"]] = charts.switch_value(np.sin(X[:, i]))
-        return np.where(ACT, G, np.nan)
+        G[:, _CHARTS] = charts.switch_value(np.sin(X[:, _MIDDLE]))
+        G[~ACT] = np.nan
+        return G
 
     # ----- lanes in and out -------------------------------------------------------------------
     def _set(self, j: int, lane: _Lane, t: float, x: np.ndarray, k: np.ndarray) -> None:

@@ -94,12 +94,14 @@ def state_problem(t: float, x: np.ndarray, mode: Mode | None = None) -> str | No
 
 def suspect(X: np.ndarray) -> np.ndarray:
     """Rows of X (n, 24) that :func:`state_problem` may refuse (a superset: the batched engine
-    asks it about these only)."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        v = X[:, [INDEX["dx0"], INDEX["dy0"], INDEX["dz0"]]]
-        return (~np.isfinite(X).all(axis=1) | (X[:, INDEX["L_riser"]] < MIN_RISER_LENGTH)
-                | (np.abs(X[:, :8]) > MAX_ANGLE).any(axis=1)
-                | (np.einsum("ij,ij->i", v, v) > (MAX_SPEED * (1 - 1e-9)) ** 2))
+    asks it about these only; it runs under ``numpy.errstate(all="ignore")``)."""
+    v = X[:, _VEL]
+    return (~np.isfinite(X).all(axis=1) | (X[:, INDEX["L_riser"]] < MIN_RISER_LENGTH)
+            | (np.abs(X[:, :8]) > MAX_ANGLE).any(axis=1)
+            | (np.einsum("ij,ij->i", v, v) > (MAX_SPEED * (1 - 1e-9)) ** 2))
+
+
+_VEL = slice(INDEX["dx0"], INDEX["dx0"] + 3)
 
 
 class _Problem:
