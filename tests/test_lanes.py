@@ -205,3 +205,17 @@ def test_montecarlo_keeps_the_series_of_chosen_runs_and_runs_one_at_a_time_on_re
                                   "--keep-run", 7), capture_output=True, text=True)
     assert bad.returncode == 2 and "--keep-run 7: no such run" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_progress_counts_each_run_as_it_finishes(tmp_path, workers):
+    """The progress callback hears of every run as its lane ends, not only when its task does:
+    one task of 6 runs gives 6 calls after the first, counting up to the table's outcomes."""
+    case = low_case(tmp_path)
+    calls = []
+    rows = Study(case, 6, SEED, tmp_path / "p", batch_size=6, workers=workers).run(
+        progress=lambda done, total, counts: calls.append((done, total, dict(counts))))
+    assert [c[0] for c in calls] == list(range(7)) and {c[1] for c in calls} == {6}
+    final = calls[-1][2]
+    assert {k: v for k, v in final.items() if v} == {
+        o: sum(r["outcome"] == o for r in rows) for o in {r["outcome"] for r in rows}}

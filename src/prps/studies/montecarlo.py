@@ -21,13 +21,14 @@ import ctypes
 import hashlib
 import json
 import math
+import multiprocessing
 import os
 import shutil
 import signal
 import sys
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,7 @@ RECORD = "stats.json"
 STUDY_FIGURES = ("footprint.png", "peaks.png")
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 PARENT_POLL_S = 0.5  # how often a worker looks for its parent where prctl is missing
+PROGRESS_S = 0.25  # how often the study's process reads its workers' finished runs
 
 #: the series a run's row gives the largest value of, and their columns
 PEAK_SERIES = lanes.PEAKS
@@ -179,7 +181,32 @@ def run_lanes(case: Case, dispersions, seed: int, runs: tuple[int, ...],
         else:
             rows[r] = _fill(row, res.outcome, res.reason, res.events, res.peaks,
                             res.peak_tension_t, _landing(res.model, res.x_last))
+        _report(rows[r])
     return [rows[r] for r in runs]
+
+
+#: in a study's worker: where each finished run's outcome goes (the study's progress line), or None
+_live = None
+
+
+def _report(row: dict[str, Any]) -> None:
+    if _live is not None:
+        _live.put(row["outcome"])
+
+
+class _Direct:
+    """A queue whose put() calls back at once (a study run in its own process)."""
+
+    def __init__(self, callback) -> None:
+        self.put = callback
+
+
+def _init_worker(parent: int, queue) -> None:
+    """A local worker's initializer: :func:`exit_with_parent`, and its runs' outcomes to
+    ``queue``."""
+    global _live
+    exit_with_parent(parent)
+    _live = queue
 
 
 def run_batch(job: tuple[str, str, int, tuple[int, ...], str, bool]) -> list[dict[str, Any]]:
@@ -192,7 +219,11 @@ def run_batch(job: tuple[str, str, int, tuple[int, ...], str, bool]) -> list[dic
     disp = dispersion.parse(case)
     if batched and backend == "c" and fastrhs.has_lanes():
         return run_lanes(case, disp, seed, runs)
-    return [run_one(case, disp, seed, r, backend) for r in runs]
+    rows = []
+    for r in runs:
+        rows.append(run_one(case, disp, seed, r, backend))
+        _report(rows[-1])
+    return rows
 
 
 def _fmt(v: Any) -> str:
@@ -339,18 +370,25 @@ class Study:
             writer = csv.writer(fh)
             if new_file:
                 writer.writerow(self.columns)
-            counts = dict.fromkeys(RUN_KINDS, 0)
+            counts, finished = dict.fromkeys(RUN_KINDS, 0), [len(done)]
+
+            def live(outcome: str) -> None:  # a run finished (in a worker, as it finishes)
+                finished[0] += 1
+                counts[outcome] = counts.get(outcome, 0) + 1
+                if progress:
+                    progress(finished[0], self.runs, counts)
+
             if progress:
                 progress(len(done), self.runs, counts)
+            self._live, self._live_used = live, False
             for rows in self._execute(batches):
                 for row in rows:
-                    counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
+                    if not self._live_used:  # an engine that reports whole batches (Dask)
+                        live(row["outcome"])
                     writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
                     done[row["run"]] = {c: _fmt(row.get(c, "")) for c in self.columns}
                 fh.flush()
                 os.fsync(fh.fileno())
-                if progress:
-                    progress(len(done), self.runs, counts)
         ordered = [done[r] for r in sorted(done) if r < self.runs]
         self._write(ordered, meta, part)
         _discard(part)
@@ -442,12 +480,32 @@ class Study:
                 raise EngineError(f"Dask scheduler {self.scheduler}: {type(e).__name__}: {msg}; "
                                   "finished rows are kept, --resume goes on") from e
         elif self.workers <= 1:
-            yield from map(run_batch, jobs)
+            global _live
+            self._live_used, _live = True, _Direct(self._live)
+            try:
+                yield from map(run_batch, jobs)
+            finally:
+                _live = None
         else:
-            with ProcessPoolExecutor(max_workers=self.workers, initializer=exit_with_parent,
-                                     initargs=(os.getpid(),)) as pool:
-                for fut in as_completed([pool.submit(run_batch, j) for j in jobs]):
-                    yield fut.result()
+            ctx = multiprocessing.get_context()
+            queue = ctx.SimpleQueue()  # each run's outcome as it finishes, for the progress line
+            self._live_used = True
+
+            def drain() -> None:
+                while not queue.empty():
+                    self._live(queue.get())
+
+            with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
+                                     initializer=_init_worker,
+                                     initargs=(os.getpid(), queue)) as pool:
+                pending = {pool.submit(run_batch, j) for j in jobs}
+                while pending:
+                    finished, pending = wait(pending, timeout=PROGRESS_S,
+                                             return_when=FIRST_COMPLETED)
+                    drain()
+                    for fut in finished:
+                        yield fut.result()
+            drain()
 
 
 def _discard(part: Path) -> None:
