@@ -360,7 +360,8 @@ def dispersion_runs(n: int, big: int) -> dict:
                         worst = max(worst, abs(float(a[k]) - float(b[k])) / abs(float(b[k])))
                     except ValueError:
                         worst = math.inf
-                    differ.append(k) if k not in differ else None
+                    if k not in differ:
+                        differ.append(k)
         out["tables_differ_in_columns"] = differ
         out["tables_max_rel_diff"] = worst
         if big:

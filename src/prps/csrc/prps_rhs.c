@@ -414,41 +414,25 @@ static void eval_block(const prps_ctx *const *c, const prps_mode *md, const doub
 #define PRPS_MIN_CHUNK 128 /* states per thread below which a thread does not pay for itself */
 
 typedef struct {
-    const prps_ctx *const *c; /* state i's context, mode and size: c[i st], md[i st], size + 3 i st */
+    const prps_ctx *c; /* one context, mode and size for the whole batch */
     const prps_mode *md;
     const double *size, *x;
-    long st; /* 0: one context, mode and size for the batch; 1: one per state (a study's lanes) */
-    double *dx, *dg;
+    double *dx;
     int *status;
     long n;
     long next; /* the first state no thread has taken (atomic) */
 } batch;
 
-#ifdef PRPS_VD
-static int one_chart(const prps_mode *md, long st) /* PRPS_W states in one chart combination */
-{
-    for (int l = 1; l < PRPS_W; ++l)
-        if (md[l * st].chart != md[0].chart) return 0;
-    return 1;
-}
-#endif
-
 static void run_range(const batch *bt, long i0, long i1)
 {
-    long i = i0, st = bt->st;
-    for (; i < i1; ++i) {
+    long i = i0;
 #ifdef PRPS_VD
-        if (i + PRPS_W <= i1 && one_chart(bt->md + i * st, st)) {
-            eval_block(bt->c + i * st, bt->md + i * st, bt->size + 3 * i * st, st, bt->x + i * NX,
-                       bt->dx + i * NX, bt->dg ? bt->dg + i * PRPS_NDIAG : NULL, bt->status + i);
-            i += PRPS_W - 1;
-            continue;
-        }
+    for (; i + PRPS_W <= i1; i += PRPS_W)
+        eval_block(&bt->c, bt->md, bt->size, 0, bt->x + i * NX, bt->dx + i * NX, NULL,
+                   bt->status + i);
 #endif
-        bt->status[i] = eval_one(bt->c[i * st], bt->md + i * st, bt->size + 3 * i * st,
-                                 bt->x + i * NX, bt->dx + i * NX,
-                                 bt->dg ? bt->dg + i * PRPS_NDIAG : NULL);
-    }
+    for (; i < i1; ++i)
+        bt->status[i] = eval_one(bt->c, bt->md, bt->size, bt->x + i * NX, bt->dx + i * NX, NULL);
 }
 
 static void *run_batch(void *arg)
@@ -472,18 +456,26 @@ prps_ctx *prps_rhs_new(const double *P, const long *F, const double *atm, const 
 
 void prps_rhs_free(prps_ctx *c) { free(c); }
 
-/* Up to nthreads threads evaluate the batch; the states that failed get NaN rows; their count. */
-static long run_threads(batch *bt, int nthreads)
+/* fn(arg) on up to nthreads threads, at most one per PRPS_MIN_CHUNK of the work's evaluations;
+   the caller's thread takes its share too (all of it, if no thread started). */
+static void run_parallel(void *(*fn)(void *), void *arg, int nthreads, long evaluations)
 {
-    long n = bt->n, nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
-    if (nt > n / PRPS_MIN_CHUNK) nt = n / PRPS_MIN_CHUNK;
-    if (nt < 1) nt = 1;
+    long nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
+    if (nt > evaluations / PRPS_MIN_CHUNK) nt = evaluations / PRPS_MIN_CHUNK;
     pthread_t th[PRPS_MAX_THREADS];
     int started[PRPS_MAX_THREADS];
-    for (long k = 1; k < nt; ++k) started[k] = pthread_create(&th[k], NULL, run_batch, bt) == 0;
-    run_batch(bt); /* the caller's thread takes its share too (all of it, if none started) */
+    for (long k = 1; k < nt; ++k) started[k] = pthread_create(&th[k], NULL, fn, arg) == 0;
+    fn(arg);
     for (long k = 1; k < nt; ++k)
         if (started[k]) pthread_join(th[k], NULL);
+}
+
+/* The batch's states on up to nthreads threads; the states that failed get NaN rows; their
+   count. */
+static long run_threads(batch *bt, int nthreads)
+{
+    long n = bt->n;
+    run_parallel(run_batch, bt, nthreads, n);
     long bad = 0;
     for (long i = 0; i < n; ++i)
         if (bt->status[i]) {
@@ -502,7 +494,7 @@ long prps_rhs_eval(const prps_ctx *c, int kind, int rep, int chart, double t_str
     prps_mode md = {kind, rep, chart, t_stretch};
     double size[3], tt[2] = {t, t_stretch};
     prps_size(tt, c->P, size); /* the generated inflation law (codegen/models.py) */
-    batch bt = {&c, &md, size, x, 0, dx, NULL, status, n, 0};
+    batch bt = {c, &md, size, x, dx, status, n, 0};
     return run_threads(&bt, nthreads);
 }
 
@@ -523,7 +515,9 @@ static void lanes_block(const prps_ctx *const *c, const prps_mode *md, const dou
                         const double *x, double *dx, double *dg, int *status)
 {
 #ifdef PRPS_VD
-    if (nl == PRPS_W && one_chart(md, 1)) {
+    int one_chart = nl == PRPS_W;
+    for (long l = 1; one_chart && l < nl; ++l) one_chart = md[l].chart == md[0].chart;
+    if (one_chart) { /* PRPS_W lanes in one chart combination: on vectors */
         eval_block(c, md, size, 1, x, dx, dg, status);
         return;
     }
@@ -616,13 +610,5 @@ void prps_rhs_lanes(const prps_ctx *const *c, const prps_mode *md, long n, const
                     double *x1, double *k1, double *dg, int *pre, int *post, int nthreads)
 {
     lanes_job j = {c, md, t, h, t1, x, k, x1, k1, dg, pre, post, n, 0};
-    long nt = nthreads < 1 ? 1 : (nthreads > PRPS_MAX_THREADS ? PRPS_MAX_THREADS : nthreads);
-    if (nt > n * (h ? 4 : 1) / PRPS_MIN_CHUNK) nt = n * (h ? 4 : 1) / PRPS_MIN_CHUNK;
-    if (nt < 1) nt = 1;
-    pthread_t th[PRPS_MAX_THREADS];
-    int started[PRPS_MAX_THREADS];
-    for (long q = 1; q < nt; ++q) started[q] = pthread_create(&th[q], NULL, run_lanes, &j) == 0;
-    run_lanes(&j);
-    for (long q = 1; q < nt; ++q)
-        if (started[q]) pthread_join(th[q], NULL);
+    run_parallel(run_lanes, &j, nthreads, n * (h ? 4 : 1)); /* a step is 4 evaluations */
 }

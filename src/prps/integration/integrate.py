@@ -67,6 +67,16 @@ class Solution:
 class EvaluationCap(RuntimeError):
     """More right-hand-side evaluations than the cap allows."""
 
+    @classmethod
+    def of(cls, cap: float) -> EvaluationCap:
+        return cls(f"more than {cap:.3g} right-hand-side evaluations ([simulation] max_evaluations)")
+
+
+def stop_text(e: Exception, t: float) -> str:
+    """A run's failure message for a singular mass matrix or the evaluation cap after time t."""
+    what = f"singular mass matrix ({e})" if isinstance(e, np.linalg.LinAlgError) else str(e)
+    return f"{what} after t = {t:.6g} s"
+
 
 class _Counted:
     """Counts evaluations against a cap; reports the furthest state reached to ``progress``."""
@@ -78,8 +88,7 @@ class _Counted:
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         self.n += 1
         if self.n > self.cap:
-            raise EvaluationCap(f"more than {self.cap:.3g} right-hand-side evaluations "
-                                "([simulation] max_evaluations)")
+            raise EvaluationCap.of(self.cap)
         if self.progress is not None and self.n % 64 == 0:
             self.progress(t, x)
         return self.f(t, x)
@@ -198,8 +207,7 @@ def integrate(problem: Problem, x0: np.ndarray, mode0: Any, t_end: float, dt: fl
         return run.solution("interrupted", "interrupted (Ctrl-C)")
     except (np.linalg.LinAlgError, EvaluationCap) as e:
         last = (run.ts[-1], run.xs[-1], run.modes[-1])
-        what = f"singular mass matrix ({e})" if isinstance(e, np.linalg.LinAlgError) else str(e)
-        return run.solution("failed", f"{what} after t = {run.ts[-1]:.6g} s", last)
+        return run.solution("failed", stop_text(e, run.ts[-1]), last)
 
 
 def _rk4(run: _Run, dt: float) -> Solution:

@@ -53,7 +53,7 @@ _SLOT = {name: j for j, name in enumerate(SLOTS)}
 #: what a lane keeps the largest value of, over every state of the run
 PEAKS = ("riser_tension", "payload_aero_load", "alpha_pay_deg", "alpha_par_deg")
 _DIAG = [fastrhs.DIAGNOSTICS.index(n) for n in ("tension", "aero_pay", "alpha_pay", "alpha_par")]
-_X0, _L, _DL = INDEX["x0"], INDEX["L_riser"], INDEX["dL_riser"]
+_X0, _L = INDEX["x0"], INDEX["L_riser"]
 _S2 = slice(layout.ANGLE_SPANS[layout.BODIES[1]][0], sum(layout.ANGLE_SPANS[layout.BODIES[1]]))
 _MIDDLE = [charts.middle_index(k) for k in range(N_BODIES)]
 _CHARTS = [_SLOT[f"chart_{k}"] for k in range(N_BODIES)]
@@ -115,19 +115,22 @@ class _Lane:
         self.mode = mode
         self.f = self.model._fast.bound(mode)
         self.events = tuple(self.model.events(mode))
-        self.active = np.zeros(len(SLOTS), dtype=bool)
-        self.active[[_SLOT[e.name] for e in self.events]] = True
+        self.direction = np.full(len(SLOTS), np.nan)  # NaN: no such event in this mode
+        for e in self.events:
+            self.direction[_SLOT[e.name]] = e.direction
         self.stops = sorted({float(b) for b in self.model.breakpoints(mode) if t < b < self.t_end}
                             | {self.t_end})
 
     def next_stop(self, t: float) -> float:  # integrate._Run.next_stop
         return next(s for s in self.stops if s > t + 1e-12 * max(1.0, abs(s)))
 
-    def fc(self, t: float, x: np.ndarray) -> np.ndarray:  # integrate._Counted
+    def count(self) -> None:  # integrate._Counted
         self.nfev += 1
         if self.nfev > self.cap:
-            raise integrate.EvaluationCap(f"more than {self.cap:.3g} right-hand-side evaluations "
-                                          "([simulation] max_evaluations)")
+            raise integrate.EvaluationCap.of(self.cap)
+
+    def fc(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.count()
         return self.f(t, x)
 
     def done(self, t: float) -> bool:  # the loop condition of integrate._rk4
@@ -135,12 +138,17 @@ class _Lane:
 
 
 def _cap_text(cap: float, t: float) -> str:
-    return (f"more than {cap:.3g} right-hand-side evaluations ([simulation] max_evaluations) "
-            f"after t = {t:.6g} s")
+    return integrate.stop_text(integrate.EvaluationCap.of(cap), t)
 
 
 def _singular_text(t: float) -> str:
-    return f"singular mass matrix ({fastrhs.singular_text(np.ones(1, np.intc))}) after t = {t:.6g} s"
+    return integrate.stop_text(np.linalg.LinAlgError(fastrhs.singular_text(np.ones(1, np.intc))), t)
+
+
+def _better(v: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Where a new value v beats the peak so far p, as numpy.argmax picks: the first maximum, or
+    the first NaN."""
+    return (v > p) | (np.isnan(v) & ~np.isnan(p))
 
 
 class _Engine:
@@ -156,12 +164,12 @@ class _Engine:
         self.T, self.STOP, self.DT, self.TEND = (np.zeros(s) for _ in range(4))
         self.X, self.K = np.zeros((s, N_X)), np.zeros((s, N_X))
         self.Xb, self.Kb = np.zeros((s, N_X)), np.zeros((s, N_X))  # a step's new X, K
-        self.G, self.ACT = np.zeros((s, ns)), np.zeros((s, ns), dtype=bool)
+        self.G, self.DIR = np.zeros((s, ns)), np.zeros((s, ns))  # DIR: lane.direction
         self.PAR = np.zeros((s, 9))
         self.CR = np.zeros(s, dtype=int)  # the riser's chart (the recontact function's)
         self.PK, self.PKT = np.zeros((s, len(PEAKS))), np.zeros(s)
         self.NFEV, self.CAP = np.zeros(s), np.zeros(s)
-        self._rows = ("T", "STOP", "DT", "TEND", "X", "K", "G", "ACT", "PAR", "CR", "PK", "PKT",
+        self._rows = ("T", "STOP", "DT", "TEND", "X", "K", "G", "DIR", "PAR", "CR", "PK", "PKT",
                       "NFEV", "CAP")
 
     # ----- evaluations ------------------------------------------------------------------------
@@ -177,10 +185,7 @@ class _Engine:
 
     def _one(self, lane: _Lane, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """f and the diagnostics of one lane's state, counted (raises as the one-run engine)."""
-        lane.nfev += 1
-        if lane.nfev > lane.cap:
-            raise integrate.EvaluationCap(f"more than {lane.cap:.3g} right-hand-side evaluations "
-                                          "([simulation] max_evaluations)")
+        lane.count()
         dx, dg, st = self._f([lane.f], np.array([t]), np.asarray(x, dtype=float)[None], True)
         if st[0]:
             raise np.linalg.LinAlgError(fastrhs.singular_text(st))
@@ -196,7 +201,7 @@ class _Engine:
         v[..., 2:] = np.degrees(v[..., 2:])  # as outputs.series: alpha_*_deg
         return v
 
-    def _values(self, X: np.ndarray, PAR: np.ndarray, CR: np.ndarray, ACT: np.ndarray) -> np.ndarray:
+    def _values(self, X: np.ndarray, PAR: np.ndarray, CR: np.ndarray, DIR: np.ndarray) -> np.ndarray:
         """Every lane's event values at X (n, 24), NaN where its mode has no such event."""
         G = np.empty((len(X), len(SLOTS)))
         G[:, _SLOT["splashdown"]] = X[:, _X0]
@@ -214,9 +219,8 @@ class _Engine:
         for name, v in event_values(X, SimpleNamespace(L0=PAR[:, 0], L_lines=PAR[:, 1],
                                                        L_full=PAR[:, 2])).items():
             G[:, _SLOT[name]] = v
-        G[:, _SLOT["snatch"]] = X[:, _DL]
         G[:, _CHARTS] = charts.switch_value(np.sin(X[:, _MIDDLE]))
-        G[~ACT] = np.nan
+        G[np.isnan(DIR)] = np.nan
         return G
 
     # ----- lanes in and out -------------------------------------------------------------------
@@ -224,9 +228,9 @@ class _Engine:
         """Row j: lane at its accepted state (t, x) with f = k, in lane.mode."""
         self.lanes[j], self.rhs[j] = lane, lane.f
         self.T[j], self.X[j], self.K[j] = t, x, k
-        self.ACT[j], self.CR[j] = lane.active, lane.mode.charts[1]
+        self.DIR[j], self.CR[j] = lane.direction, lane.mode.charts[1]
         self.G[j] = self._values(self.X[j:j + 1], self.PAR[j:j + 1], self.CR[j:j + 1],
-                                 self.ACT[j:j + 1])[0]
+                                 self.DIR[j:j + 1])[0]
         self.NFEV[j] = lane.nfev
         if not lane.done(t):
             self.STOP[j] = lane.next_stop(t)
@@ -243,8 +247,7 @@ class _Engine:
         try:
             k, dg = self._one(lane, 0.0, lane.x0)
         except (np.linalg.LinAlgError, integrate.EvaluationCap) as e:
-            what = f"singular mass matrix ({e})" if isinstance(e, np.linalg.LinAlgError) else str(e)
-            return self._result(lane, "failed", f"{what} after t = {0.0:.6g} s", 0.0, lane.x0,
+            return self._result(lane, "failed", integrate.stop_text(e, 0.0), 0.0, lane.x0,
                                 (0.0, lane.x0, lane.mode), None, math.nan)
         self._peak(j, self._peak_values(dg), 0.0)
         self.n += 1
@@ -255,7 +258,7 @@ class _Engine:
 
     def _peak(self, j: int, v: np.ndarray, t: float) -> None:
         p = self.PK[j]
-        better = (v > p) | (np.isnan(v) & ~np.isnan(p))  # numpy.argmax: the first max, or NaN
+        better = _better(v, p)
         self.PK[j] = np.where(better, v, p)
         if better[0]:
             self.PKT[j] = t
@@ -275,7 +278,7 @@ class _Engine:
              last_sane) -> LaneResult:
         """Lane j's result; its row is freed (the last row moves into it)."""
         lane = self.lanes[j]
-        lane.nfev = int(self.NFEV[j]) if lane.nfev < self.NFEV[j] else lane.nfev
+        lane.nfev = max(lane.nfev, int(self.NFEV[j]))
         res = self._result(lane, status, message, t_last, x_last, last_sane, self.PK[j].copy(),
                            self.PKT[j])
         last = self.n - 1
@@ -304,10 +307,11 @@ class _Engine:
         cap_pre, cap_post = NF + 3 > self.CAP[:n], NF + 4 > self.CAP[:n]
         sing_pre, sing_post = pre != 0, post != 0
         guard = simulation.suspect(X1)
-        G1 = self._values(X1, self.PAR[:n], self.CR[:n], self.ACT[:n])
+        DIR = self.DIR[:n]
+        G1 = self._values(X1, self.PAR[:n], self.CR[:n], DIR)
         G0 = self.G[:n]
         down, up = (G0 > 0) & (G1 <= 0), (G0 < 0) & (G1 >= 0)  # integrate._crossed
-        crossed = np.where(_DIRECTION < 0, down, up).any(axis=1)
+        crossed = (((DIR <= 0) & down) | ((DIR >= 0) & up)).any(axis=1)
         special = cap_pre | sing_pre | guard | cap_post | sing_post | crossed
         some = special.any()
         # the lanes' states before the step, where the one-run code takes over
@@ -318,7 +322,7 @@ class _Engine:
         T[:], G0[:] = T1, G1
         NF += 4
         V, P = self._peak_values(D1), self.PK[:n]
-        better = (V > P) | (np.isnan(V) & ~np.isnan(P))  # numpy.argmax: the first max, or NaN
+        better = _better(V, P)
         if some:
             better &= ~special[:, None]
         P[better] = V[better]
@@ -390,9 +394,8 @@ class _Engine:
                 last = (te, xe, lane.mode)
                 ke, de = self._one(lane, te, xe)
         except (np.linalg.LinAlgError, integrate.EvaluationCap) as err:
-            what = f"singular mass matrix ({err})" if isinstance(err, np.linalg.LinAlgError) else str(err)
             self.NFEV[j] = lane.nfev
-            return ("failed", f"{what} after t = {last[0]:.6g} s", last[0], last[1], last)
+            return ("failed", integrate.stop_text(err, last[0]), last[0], last[1], last)
         except (ArithmeticError, ValueError) as err:  # as prps.studies.montecarlo.run_one
             self.NFEV[j] = lane.nfev
             return ("exception", f"{type(err).__name__}: {err}", te, xe, None)
@@ -425,10 +428,6 @@ def _stopped(lane: _Lane, flags, here: tuple, t1: float, x1: np.ndarray) -> tupl
     return None
 
 
-#: each slot's crossing direction (-1 downward, +1 upward), as the model's events have them
-_DIRECTION = np.array([-1.0, -1.0, 1.0, 1.0, 1.0, -1.0] + [1.0] * N_BODIES)
-
-
 def run(jobs: Iterable[tuple[Any, Model]], slots: int = 64, threads: int = 1
         ) -> Iterator[LaneResult]:
     """Integrate the runs of ``jobs`` ((key, model) pairs, each model :func:`supported`), up to
@@ -444,16 +443,13 @@ def run(jobs: Iterable[tuple[Any, Model]], slots: int = 64, threads: int = 1
                 if job is None:
                     more = False
                     break
-                res = _checked_start(eng, *job)
+                key, model = job
+                if not supported(model):
+                    raise ValueError("prps.integration.lanes: a lane needs the C backend and "
+                                     "the rk4 integrator")
+                res = eng._start(key, model)
                 if res is not None:
                     yield res
             if eng.n == 0:
                 return
             yield from eng.step()
-
-
-def _checked_start(eng: _Engine, key: Any, model: Model) -> LaneResult | None:
-    if not supported(model):
-        raise ValueError("prps.integration.lanes: a lane needs the C backend and the rk4 "
-                         "integrator")
-    return eng._start(key, model)

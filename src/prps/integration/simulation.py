@@ -19,7 +19,7 @@ import numpy as np
 from prps.integration import integrate, outputs
 from prps.mechanics import charts
 from prps.mechanics.mode import Mode
-from prps.mechanics.model import Model
+from prps.mechanics.model import SPLASHDOWN, Model  # noqa: F401  (SPLASHDOWN: for plain integrations)
 from prps.mechanics.state import INDEX, X_NAMES
 from prps.models.inflation import PHASES
 
@@ -28,11 +28,6 @@ OUTCOMES = ("landed", "landed_undeployed", "recontact", "airborne", "numerical_f
 MIN_RISER_LENGTH = 1e-3  # m: J1 and J2 meet, the riser's direction is undefined (numerical guard)
 MAX_SPEED = 3000.0  # m/s: no parachute system moves at Mach 9; faster means the step diverged
 MAX_ANGLE = 1e3  # rad: an angle this large means the step diverged
-
-#: splashdown: the payload's mass centre reaches the ground, x0 = 0 (for plain integrations;
-#: the model's own events include it)
-SPLASHDOWN = integrate.Event("splashdown", lambda t, x: x[INDEX["x0"]], terminal=True,
-                             direction=-1.0)
 
 
 @dataclass

@@ -95,7 +95,7 @@ class Deployment:
         return float(event_values(x, self)["lines_out"])
 
     def snatch_end_function(self, t: float, x: np.ndarray) -> float:
-        return float(x[_DL])
+        return float(event_values(x, self)["snatch"])
 
     def recontact_function(self, charts_in_use: tuple[int, ...]):
         """The recontact event's function in the charts ``charts_in_use``: negative with the end
@@ -118,11 +118,11 @@ class Deployment:
 
 
 def event_values(x: np.ndarray, dep) -> dict[str, np.ndarray]:
-    """The payout events' values at states x (..., 24); ``dep`` a :class:`Deployment` or any
-    object with L0, L_lines, L_full (numbers, or arrays that broadcast with x[..., 0])."""
+    """The payout and snatch events' values at states x (..., 24); ``dep`` a :class:`Deployment`
+    or any object with L0, L_lines, L_full (numbers, or arrays that broadcast with x[..., 0])."""
     L = x[..., _L]
     return {"riser_out": L - dep.L0, "lines_out": L - dep.L0 - dep.L_lines,
-            "line_stretch": L - dep.L_full}
+            "line_stretch": L - dep.L_full, "snatch": x[..., _DL]}
 
 
 def recontact_value(p0, p1, p2, L, d, R, H, hypot=np.hypot, maximum=np.maximum,

@@ -459,7 +459,7 @@ class Model:
     def events(self, mode: Mode) -> tuple[Event, ...]:
         """The state events in ``mode``: line payout, stretch and snatch while deploying, chart
         switches, recontact and splashdown (docs/models.md)."""
-        ev: list[Event] = [Event("splashdown", _altitude, terminal=True, direction=-1.0)]
+        ev: list[Event] = [SPLASHDOWN]
         dep = self.deployment
         if dep.enabled:
             ev.append(Event("recontact", dep.recontact_function(mode.charts), terminal=True,
@@ -495,3 +495,7 @@ def _switch(x: np.ndarray, mode: Mode, k: int) -> tuple[np.ndarray, Mode]:
 
 def _altitude(t: float, x: np.ndarray) -> float:
     return float(x[INDEX["x0"]])
+
+
+#: splashdown: the payload's mass centre reaches the ground, x0 = 0
+SPLASHDOWN = Event("splashdown", _altitude, terminal=True, direction=-1.0)

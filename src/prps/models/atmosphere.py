@@ -153,6 +153,21 @@ def _is_scalar(h: object) -> bool:
     return isinstance(h, (float, int)) and not isinstance(h, bool)
 
 
+def _at(h: Any, scalar, array) -> Any:
+    """``scalar(float(h))`` for a Python number, else ``array`` of h as an array of ndim >= 1;
+    a 0-d h gives 0-d results (an array, or each member of a tuple or named tuple)."""
+    if _is_scalar(h):
+        return scalar(float(h))
+    a = np.asarray(h, dtype=float)
+    if a.ndim:
+        return array(a)
+    out = array(a.reshape(1))
+    if isinstance(out, np.ndarray):
+        return out.reshape(())
+    vals = [None if v is None else v.reshape(()) for v in out]
+    return type(out)(*vals) if hasattr(out, "_fields") else tuple(vals)
+
+
 @dataclass(frozen=True, eq=False)
 class Atmosphere(ABC):
     """Common interface of all atmosphere models (immutable, thread-safe).
@@ -190,12 +205,7 @@ class Atmosphere(ABC):
             Density, a Python float for a Python scalar, else an array of the
             shape of ``h``.
         """
-        if _is_scalar(h):
-            return self._density_scalar(float(h))
-        a = np.asarray(h, dtype=float)
-        if a.ndim == 0:
-            return self._density_array(a.reshape(1)).reshape(())
-        return self._density_array(a)
+        return _at(h, self._density_scalar, self._density_array)
 
     def density_and_gradient(self, h: Any) -> tuple[Any, Any]:
         """Density and its altitude derivative.
@@ -215,13 +225,7 @@ class Atmosphere(ABC):
         drho_dh : float or numpy.ndarray
             ``d(rho)/dh`` [kg/m^4], shaped like ``h``.
         """
-        if _is_scalar(h):
-            return self._gradient_scalar(float(h))
-        a = np.asarray(h, dtype=float)
-        if a.ndim == 0:
-            rho, grad = self._gradient_array(a.reshape(1))
-            return rho.reshape(()), grad.reshape(())
-        return self._gradient_array(a)
+        return _at(h, self._gradient_scalar, self._gradient_array)
 
     def density_derivatives(self, h: Any) -> tuple[Any, Any, Any]:
         """Density with its first and second altitude derivatives.
@@ -245,13 +249,7 @@ class Atmosphere(ABC):
             ``rho s**2`` within a segment (log-linear), for ISA/ITRA the
             Hermite curvature (not equal to ``drho_dh**2/rho`` there).
         """
-        if _is_scalar(h):
-            return self._derivatives_scalar(float(h))
-        a = np.asarray(h, dtype=float)
-        if a.ndim == 0:
-            out = self._derivatives_array(a.reshape(1))
-            return tuple(v.reshape(()) for v in out)  # type: ignore[return-value]
-        return self._derivatives_array(a)
+        return _at(h, self._derivatives_scalar, self._derivatives_array)
 
     def properties(self, h: Any) -> AtmosphereProperties:
         """Temperature, pressure, density and speed of sound at ``h``.
@@ -267,13 +265,7 @@ class Atmosphere(ABC):
             Named tuple of floats (Python scalar ``h``) or arrays shaped like
             ``h``; see the class for fields that may be ``None``.
         """
-        if _is_scalar(h):
-            return self._properties_scalar(float(h))
-        a = np.asarray(h, dtype=float)
-        if a.ndim == 0:
-            props = self._properties_array(a.reshape(1))
-            return AtmosphereProperties(*(None if v is None else v.reshape(()) for v in props))
-        return self._properties_array(a)
+        return _at(h, self._properties_scalar, self._properties_array)
 
     # Each model implements the scalar (Python float) and array (ndim >= 1) paths.
     @abstractmethod

@@ -124,8 +124,11 @@ def run_one(case: Case, dispersions, seed: int, run: int, backend: str) -> dict[
     The figures are over the states the run recorded, up to its last sane state if it failed
     (the state a guard refused is not one of the run's)."""
     row, model = _drawn(case, dispersions, seed, run, backend)
-    if model is None:
-        return row
+    return row if model is None else _simulated(row, model)
+
+
+def _simulated(row: dict[str, Any], model: Model) -> dict[str, Any]:
+    """A drawn run's row, filled by the one-run engine."""
     try:
         with np.errstate(all="ignore"):  # a diverging run is recorded as failed, not warned about
             res = simulate(model)
@@ -169,7 +172,7 @@ def run_lanes(case: Case, dispersions, seed: int, runs: tuple[int, ...],
             if model is None:
                 rows[r] = row
             elif not lanes.supported(model):
-                rows[r] = run_one(case, dispersions, seed, r, "c")
+                rows[r] = _simulated(row, model)
             else:
                 yield (r, row), model
 
@@ -209,6 +212,12 @@ def _init_worker(parent: int, queue) -> None:
     _live = queue
 
 
+def uses_lanes(batched: bool, backend: str) -> bool:
+    """Whether a study's runs go to the batched engine: asked for (not ``--no-batch``), the C
+    backend, and the C extension available here."""
+    return batched and backend == "c" and fastrhs.has_lanes()
+
+
 def run_batch(job: tuple[str, str, int, tuple[int, ...], str, bool]) -> list[dict[str, Any]]:
     """Worker entry point: (raw case JSON, source, seed, run numbers, backend, batched) -> rows.
 
@@ -217,7 +226,7 @@ def run_batch(job: tuple[str, str, int, tuple[int, ...], str, bool]) -> list[dic
     raw_json, source, seed, runs, backend, batched = job
     case = validate(json.loads(raw_json), source)
     disp = dispersion.parse(case)
-    if batched and backend == "c" and fastrhs.has_lanes():
+    if uses_lanes(batched, backend):
         return run_lanes(case, disp, seed, runs)
     rows = []
     for r in runs:
@@ -312,8 +321,7 @@ class Study:
     def engine(self) -> str:
         """"batched" (prps.integration.lanes) or "one at a time" (``--no-batch``, or the NumPy
         backend, or no C extension here)."""
-        return "batched" if self.batched and self.backend == "c" and fastrhs.has_lanes() \
-            else "one at a time"
+        return "batched" if uses_lanes(self.batched, self.backend) else "one at a time"
 
     def identity(self) -> dict[str, Any]:
         digest = hashlib.sha256(self.case.raw_json.encode()).hexdigest()
