@@ -454,8 +454,9 @@ def emit_layout(d: Derivation, src: KernelSource, digest: str) -> str:
 
 def charts_numpy(charts: tuple[Chart, ...], digest: str) -> str:
     """The joint charts for the runtime: per body and chart ``dcm_<body>_<k>(a)`` (child_C_parent,
-    (..., 3, 3)), ``gamma_<body>_<k>(a)`` ((..., 3, n)) and ``angles_<body>_<k>(C)`` ((..., n);
-    for a two-angle joint from C's first row, the child's x axis), over leading batch axes."""
+    (..., 3, 3)), ``gamma_<body>_<k>(a)`` ((..., 3, n)), ``angles_<body>_<k>(C)`` ((..., n);
+    for a two-angle joint from C's first row, the child's x axis) and ``axis_<body>_<k>(a)``
+    (that row, (..., 3)), over leading batch axes."""
     pr = NumPyPrinter({"fully_qualified_modules": True})
     lines = [header("#", digest), '"""Generated joint charts: DCMs, Gammas and their inverses '
              '(codegen/charts.py)."""', "", "import numpy", "", ""]
@@ -470,6 +471,14 @@ def charts_numpy(charts: tuple[Chart, ...], digest: str) -> str:
         lines += [f"    out[..., {i}, {j}] = {pr.doprint(c.dcm[i, j])}" for i in range(3)
                   for j in range(3) if c.dcm[i, j] != 0]
         lines += ["    return out", "", ""]
+        # the child's x axis in the parent (the DCM's first row), its sines and cosines once
+        subs, row = sp.cse(list(c.dcm[0, :]), symbols=sp.numbered_symbols("t"))
+        lines += [f"def axis_{tag}(a):", f'    """{c.body} chart {c.index} ({c.sequence}): the '
+                  'child\'s x axis in the parent (the first row of child_C_parent), (..., 3)."""']
+        lines += [f"    {s.name} = a[..., {k}]" for k, s in enumerate(c.angles)]
+        lines += [f"    {v} = {pr.doprint(e)}" for v, e in subs]
+        lines += ["    return numpy.stack(numpy.broadcast_arrays("
+                  + ", ".join(pr.doprint(e) for e in row) + "), axis=-1)", "", ""]
         lines += [f"def gamma_{tag}(a):", f'    """{c.body} chart {c.index} ({c.sequence}): Gamma, '
                   'omega(child/parent) in child per angle rate, (..., 3, %d)."""' % n]
         lines += [f"    {s.name} = a[..., {k}]" for k, s in enumerate(c.angles)]
@@ -483,8 +492,8 @@ def charts_numpy(charts: tuple[Chart, ...], digest: str) -> str:
         lines += [f"    {s.name} = C[..., {s.name[1]}, {s.name[2]}]" for s in used]
         inv = ", ".join(pr.doprint(e) for e in c.inverse)
         lines += [f"    return numpy.stack([{inv}], axis=-1)", "", ""]
-        table.append(f"({c.body!r}, {c.index}): (dcm_{tag}, gamma_{tag}, angles_{tag})")
-    lines.append("#: (body, chart) -> (dcm, gamma, angles)")
+        table.append(f"({c.body!r}, {c.index}): (dcm_{tag}, gamma_{tag}, angles_{tag}, axis_{tag})")
+    lines.append("#: (body, chart) -> (dcm, gamma, angles, axis)")
     lines.append("CHARTS = {" + ", ".join(table) + "}")
     return "\n".join(lines) + "\n"
 

@@ -246,7 +246,8 @@ def loads_kernel(kind: str, layout_offsets, q_names, u_names) -> Kernel:
     r1 = sp.Matrix([P("pay_cp"), 0, 0])
     v_b = C[0].T * (v[0] - w_pay) + models.cross(om[0], r1)
     pay = models.aero(list(P("pay_ca")), list(P("pay_cn")), list(P("pay_cm")), P("pay_S"),
-                      P("pay_L"), P("pay_fit"), v_b, lk["rho_pay"], P("pay_cp"), 1, 1)
+                      P("pay_L"), P("pay_fit"), v_b, lk["rho_pay"], P("pay_cp"), 1, 1,
+                      P("pay_cos_fit"), P("pay_sin_fit"))
     on = P("pay_on")
     F[0] += on * (C[0] * pay["force"])
     M[0] += on * pay["moment"]
@@ -274,7 +275,8 @@ def loads_kernel(kind: str, layout_offsets, q_names, u_names) -> Kernel:
                                   P("wake_m"), P("wake_n"), P("wake_zmin"))
         wake = sp.Piecewise((ratio, sp.Gt(P("wake_on"), sp.Rational(1, 2))), (1, True))
         par = models.aero(list(P("par_ca")), list(P("par_cn")), list(P("par_cm")), P("par_S"),
-                          P("par_L"), P("par_fit"), v3, lk["rho_par"], x_p, S, wake)
+                          P("par_L"), P("par_fit"), v3, lk["rho_par"], x_p, S, wake,
+                          P("par_cos_fit"), P("par_sin_fit"))
         on3 = P("par_on")
         F[2] += on3 * (C[2] * par["force"])
         M[2] += on3 * par["moment"]

@@ -114,12 +114,17 @@ def horner(coefficients, a) -> sp.Expr:
     return out
 
 
-def aero(ca, cn, cm, area, length, fit, v, rho, cp, scale, q_factor) -> dict[str, sp.Expr]:
+def aero(ca, cn, cm, area, length, fit, v, rho, cp, scale, q_factor, cos_fit=None,
+         sin_fit=None) -> dict[str, sp.Expr]:
     """Eqs. 25, 33 on an axisymmetric body from the air-relative velocity ``v`` (body axes) of its
     centre of pressure, ``cp`` on X from the mass centre: force and moment (body axes) about the
     mass centre, the total angle of attack and the dynamic pressure (prps.models.aero's conventions).
     ``ca``, ``cn``, ``cm``: coefficient symbols p0.. (parity already applied); ``fit``: the fits'
-    range, beyond which the coefficients are continued (C_A cos, C_N and C_PM sin)."""
+    range, beyond which the coefficients are continued (C_A cos, C_N and C_PM sin); ``cos_fit``,
+    ``sin_fit``: its cosine and sine where they are parameters (computed once per case), else
+    cos(fit), sin(fit)."""
+    cos_fit = sp.cos(fit) if cos_fit is None else cos_fit
+    sin_fit = sp.sin(fit) if sin_fit is None else sin_fit
     speed2 = dot(v, v)
     cross_flow = sp.sqrt(v[1] ** 2 + v[2] ** 2)
     alpha = sp.Piecewise((sp.atan2(cross_flow, -v[0]), speed2 > 0), (0, True))
@@ -128,9 +133,9 @@ def aero(ca, cn, cm, area, length, fit, v, rho, cp, scale, q_factor) -> dict[str
     a = sp.Min(alpha, fit)
     CA, CN, CM = horner(ca, a), horner(cn, a), horner(cm, a)
     beyond = alpha > fit
-    CA = sp.Piecewise((CA * sp.cos(alpha) / sp.cos(fit), beyond), (CA, True))
-    CN = sp.Piecewise((CN * sp.sin(alpha) / sp.sin(fit), beyond), (CN, True))
-    CM = sp.Piecewise((CM * sp.sin(alpha) / sp.sin(fit), beyond), (CM, True))
+    CA = sp.Piecewise((CA * sp.cos(alpha) / cos_fit, beyond), (CA, True))
+    CN = sp.Piecewise((CN * sp.sin(alpha) / sin_fit, beyond), (CN, True))
+    CM = sp.Piecewise((CM * sp.sin(alpha) / sin_fit, beyond), (CM, True))
     safe = sp.Max(cross_flow, TINY)
     ty, tz = v[1] / safe, v[2] / safe  # cross-flow direction (0, ty, tz)
     F = sp.Matrix([qs * CA, -qs * CN * ty, -qs * CN * tz])

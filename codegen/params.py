@@ -60,6 +60,7 @@ TABLE: tuple[Param, ...] = (
     Param("pay_S", 1, "payload reference area [m^2]"),
     Param("pay_L", 1, "payload reference length [m]"),
     Param("pay_fit", 1, "payload polynomials' range [rad]"),
+    Param("pay_cos_fit", 1, "cos(pay_fit)"), Param("pay_sin_fit", 1, "sin(pay_fit)"),
     Param("pay_cp", 1, "payload centre of pressure on X_B1 from O1 [m]"),
     Param("par_on", 1, "1: parachute aerodynamics"),
     Param("par_ca", N_POLY, "parachute C_A"),
@@ -68,6 +69,7 @@ TABLE: tuple[Param, ...] = (
     Param("par_S", 1, "parachute reference area at full size [m^2]"),
     Param("par_L", 1, "parachute reference length at full size [m]"),
     Param("par_fit", 1, "parachute polynomials' range [rad]"),
+    Param("par_cos_fit", 1, "cos(par_fit)"), Param("par_sin_fit", 1, "sin(par_fit)"),
     Param("par_cp", 1, "parachute centre of pressure on X_B3 from the confluence point [m]"),
     # wake (Eqs. 26-27)
     Param("wake_on", 1, "1: the payload's wake"),

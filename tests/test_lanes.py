@@ -128,6 +128,54 @@ def test_lanes_switching_charts_and_failing_are_the_one_run_engine(tmp_path):
         assert np.array_equal(got[i].x_last, res.x[-1]), i
 
 
+@pytest.mark.parametrize("steps", [1, 3])
+def test_the_steps_of_a_c_call_do_not_change_a_lane(tmp_path, steps):
+    """A C call steps every lane up to STEPS times and drops a lane's steps after its first
+    event, guard, cap or stop: with 1 or 3 steps a call, every lane ends as with the default,
+    bit for bit (its last state, evaluations, events and peaks)."""
+    assert lanes.STEPS > 3
+    case = low_case(tmp_path)
+    models = _models(case, 12)
+    jobs = [(i, m) for i, m in enumerate(models)]
+    ref = {r.key: r for r in lanes.run(jobs, slots=12)}
+    got = {r.key: r for r in lanes.run(jobs, slots=12, steps=steps)}
+    assert {r.outcome for r in ref.values()} == {"landed", "numerical_failure"}
+    for i in range(12):
+        a, b = got[i], ref[i]
+        assert (a.outcome, a.reason, a.events, a.switches, a.t_last, a.nfev) == (
+            b.outcome, b.reason, b.events, b.switches, b.t_last, b.nfev), i
+        assert np.array_equal(a.x_last, b.x_last) and a.peaks == b.peaks, i
+        assert a.peak_tension_t == b.peak_tension_t, i
+
+
+def test_the_guards_screen_finds_every_state_the_guard_refuses():
+    """simulation.suspect (the lanes' screen; the guard itself, state_problem, is asked about
+    what it flags) flags every state state_problem refuses: around each limit, non-finite
+    numbers, and finite numbers whose sum overflows; and not the sane states."""
+    from prps.integration import simulation as sim
+    from prps.mechanics.state import INDEX
+
+    rng = np.random.default_rng(7)
+    base = Model(prps.load_case(CASES / "end_to_end.toml"), backend="numpy").initial_state()
+    X = np.repeat(base[None], 4000, axis=0)
+    X += rng.normal(scale=0.1, size=X.shape)
+    r = rng.integers(0, 8, size=len(X))
+    near = lambda lim: lim * (1 + rng.normal(scale=1e-9, size=len(X)))  # noqa: E731
+    X[:1000, 0:8][np.arange(1000), r[:1000]] = near(sim.MAX_ANGLE)[:1000] * rng.choice([-1, 1], 1000)
+    X[1000:2000, INDEX["L_riser"]] = near(sim.MIN_RISER_LENGTH)[1000:2000]
+    v = rng.normal(size=(1000, 3))
+    v *= (near(sim.MAX_SPEED)[2000:3000] / np.linalg.norm(v, axis=1))[:, None]
+    X[2000:3000, INDEX["dx0"]:INDEX["dx0"] + 3] = v
+    X[3000:3300, :][np.arange(300), rng.integers(0, 24, 300)] = rng.choice([np.nan, np.inf, -np.inf], 300)
+    X[3300:3400, 8:10] = 1.7e308  # finite, their sum is not
+    refused = np.array([sim.state_problem(0.0, x) is not None for x in X])
+    with np.errstate(all="ignore"):
+        flagged = sim.suspect(X)
+    assert refused.sum() > 1500 and not np.any(refused & ~flagged)
+    sane = np.repeat(base[None], 100, axis=0) + rng.normal(scale=0.1, size=(100, 24))
+    assert not sim.suspect(sane).any()
+
+
 def test_a_lane_that_stops_mid_batch_leaves_its_neighbours_unchanged(tmp_path):
     """One lane raises in its snatch's jump, others stop at the evaluation cap, in the middle of
     a batch: every other lane's result is what it is alone, bit for bit (peaks included)."""

@@ -389,7 +389,10 @@ static void eval_block(const prps_ctx *const *c, const prps_mode *md, const doub
     PROF_MARK(PROF_FACTOR);
     for (int l = 0; l < W_; ++l) {
         status[l] = bad[l] ? ST_SINGULAR_MASS : ST_OK;
-        for (int i = 0; i < PRPS_KIN_NOUT; ++i) o[i] = ov[i][l];
+        /* what the lane's loads read: all but Omega, V (the vector stages') and qdot */
+        for (int i = 0; i < PRPS_OFF_OMEGA_P; ++i) o[i] = ov[i][l];
+        for (int i = PRPS_OFF_ALPHA_R; i < PRPS_OFF_V_P; ++i) o[i] = ov[i][l];
+        for (int i = PRPS_OFF_A_R; i < PRPS_OFF_QDOT; ++i) o[i] = ov[i][l];
         loads_stage(c[l * st], md + l * st, size + 3 * l * st, x + l * NX, o, &s[l], br,
                     dg ? dg + l * PRPS_NDIAG : NULL);
         for (int i = 0; i < 9; ++i) mom[i][l] = br[i], frc[i][l] = br[9 + i];
@@ -530,11 +533,23 @@ static void lanes_block(const prps_ctx *const *c, const prps_mode *md, const dou
 typedef struct {
     const prps_ctx *const *c;
     const prps_mode *md;
-    const double *t, *h, *t1, *x, *k; /* h NULL: evaluate only, f(t, x) into k1 */
+    const double *t, *h, *t1, *x, *k; /* h NULL: evaluate only, f(t1, x1) into k1 */
     double *x1, *k1, *dg;
     int *pre, *post;
+    const long *m; /* with h: the steps of each lane, step s from step s - 1's t1, x1, k1 */
     long n, next; /* next: the first lane no thread has taken (atomic) */
 } lanes_job;
+
+/* Step s of every lane: the job's arrays from row s of (steps, n, ...), its start step s - 1's. */
+static lanes_job step_rows(const lanes_job *j, long s)
+{
+    lanes_job v = *j;
+    long n = j->n;
+    if (s > 0) v.t = j->t1 + (s - 1) * n, v.x = j->x1 + (s - 1) * n * NX, v.k = j->k1 + (s - 1) * n * NX;
+    v.h += s * n, v.t1 += s * n, v.x1 += s * n * NX, v.k1 += s * n * NX;
+    v.dg += s * n * PRPS_NDIAG, v.pre += s * n, v.post += s * n;
+    return v;
+}
 
 /* One RK4 step of nl lanes from i: integrate.rk4_step's operations in its order, so each lane's
    x1 is the one-run engine's bit for bit; then k1 = f(t1, x1) with its diagnostics. pre: a stage
@@ -589,8 +604,18 @@ static void *run_lanes(void *arg)
         long i1 = i0 + PRPS_GRAB < j->n ? i0 + PRPS_GRAB : j->n;
         for (long i = i0; i < i1; i += PRPS_W) {
             long nl = i1 - i < PRPS_W ? i1 - i : PRPS_W;
-            if (j->h) {
-                step_block(j, i, nl);
+            if (j->h) { /* lane l's m[l] steps in turn; the lanes still stepping together */
+                long steps = 0;
+                for (long l = 0; l < nl; ++l) steps = j->m[i + l] > steps ? j->m[i + l] : steps;
+                for (long s = 0; s < steps; ++s) {
+                    lanes_job v = step_rows(j, s);
+                    long on = 0;
+                    for (long l = 0; l < nl; ++l) on += s < j->m[i + l];
+                    if (on == nl) step_block(&v, i, nl);
+                    else
+                        for (long l = 0; l < nl; ++l)
+                            if (s < j->m[i + l]) step_block(&v, i + l, 1);
+                }
                 continue;
             }
             double size[3 * PRPS_W];
@@ -602,13 +627,16 @@ static void *run_lanes(void *arg)
     return NULL;
 }
 
-/* A study's lanes, lane i in context c[i] and mode md[i]. With h: one RK4 step each from (t[i],
-   x[i], k[i] = f(t, x)) to t1[i] (x1 and k1 = f(t1, x1), with dg, pre, post as step_block).
-   Without (h, t, x, k, pre NULL): k1 = f(t1, x1), dg (or NULL), post. Up to nthreads threads. */
-void prps_rhs_lanes(const prps_ctx *const *c, const prps_mode *md, long n, const double *t,
-                    const double *h, const double *t1, const double *x, const double *k,
-                    double *x1, double *k1, double *dg, int *pre, int *post, int nthreads)
+/* A study's lanes, lane i in context c[i] and mode md[i]. With h: m[i] RK4 steps of lane i, step
+   s from (t1, x1, k1)[s - 1] (step 0 from t[i], x[i], k[i] = f(t, x)) by h[s][i] to t1[s][i],
+   into x1[s][i] and k1[s][i] = f(t1, x1), with dg, pre, post as step_block (rows of n lanes,
+   steps = max m rows). Without (h, t, x, k, pre, m NULL): k1 = f(t1, x1), dg (or NULL), post.
+   Up to nthreads threads. */
+void prps_rhs_lanes(const prps_ctx *const *c, const prps_mode *md, long n, long steps,
+                    const long *m, const double *t, const double *h, const double *t1,
+                    const double *x, const double *k, double *x1, double *k1, double *dg,
+                    int *pre, int *post, int nthreads)
 {
-    lanes_job j = {c, md, t, h, t1, x, k, x1, k1, dg, pre, post, n, 0};
-    run_parallel(run_lanes, &j, nthreads, n * (h ? 4 : 1)); /* a step is 4 evaluations */
+    lanes_job j = {c, md, t, h, t1, x, k, x1, k1, dg, pre, post, m, n, 0};
+    run_parallel(run_lanes, &j, nthreads, n * (h ? 4 * steps : 1)); /* a step: 4 evaluations */
 }

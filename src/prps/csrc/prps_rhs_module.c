@@ -16,10 +16,11 @@
                   kernels, which chart combination, when the lines stretched.
    Rhs(t, x) -> dx, a new array shaped like x. The GIL is released for batches of 64 or more.
 
-   lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes (prps_rhs_lanes),
-       lane i in the context and mode of the Rhs rhs[i] (a list): one RK4 step from (t, x, k) by
-       h to t1, into x1, k1 (n, 24), dg (n, 8), pre, post (n,) int32; or, with t, h, k, pre
-       None, k1 = f(t1, x1) alone. All C-contiguous, written in place.
+   lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes
+       (prps_rhs_lanes), lane i in the context and mode of the Rhs rhs[i] (a list): m[i] (int64)
+       RK4 steps from (t, x, k) (n,), (n, 24), step s by h[s] to t1[s] (steps, n), into x1[s],
+       k1[s] (steps, n, 24), dg[s] (steps, n, 8), pre[s], post[s] (steps, n) int32; or, with
+       m, t, h, k, pre None, k1 = f(t1, x1) alone. All C-contiguous, written in place.
 */
 #include <structmember.h>
 
@@ -225,24 +226,40 @@ static int lane_array(PyObject *a, int typenum, npy_intp n, npy_intp cols, int w
 
 #define LANE_DATA(a) ((a) == Py_None ? NULL : (double *)PyArray_DATA((PyArrayObject *)(a)))
 
-/* lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the Rhs list rhs;
-   t, h, k, pre None: evaluate only (k1 = f(t1, x1)); dg None: no diagnostics. */
+/* lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the Rhs list
+   rhs; m, t, h, k, pre None: evaluate only (k1 = f(t1, x1)); dg None: no diagnostics. */
 static PyObject *mod_lanes(PyObject *self, PyObject *args)
 {
-    PyObject *list, *t, *h, *t1, *x, *k, *x1, *k1, *dg, *pre, *post;
+    PyObject *list, *m, *t, *h, *t1, *x, *k, *x1, *k1, *dg, *pre, *post;
     int threads;
-    if (!PyArg_ParseTuple(args, "O!OOOOOOOOOOi:lanes", &PyList_Type, &list, &t, &h, &t1, &x, &k,
-                          &x1, &k1, &dg, &pre, &post, &threads))
+    if (!PyArg_ParseTuple(args, "O!OOOOOOOOOOOi:lanes", &PyList_Type, &list, &m, &t, &h, &t1, &x,
+                          &k, &x1, &k1, &dg, &pre, &post, &threads))
         return NULL;
-    npy_intp n = PyList_GET_SIZE(list);
+    npy_intp n = PyList_GET_SIZE(list), ns = 1;
     int step = h != Py_None;
-    if (!lane_array(t1, NPY_DOUBLE, n, 1, 0) || !lane_array(k1, NPY_DOUBLE, n, NX, 1) ||
-        !lane_array(post, NPY_INT, n, 1, 1) || !lane_array(x1, NPY_DOUBLE, n, NX, step) ||
-        (dg != Py_None && !lane_array(dg, NPY_DOUBLE, n, PRPS_NDIAG, 1)) ||
-        (step && (!lane_array(t, NPY_DOUBLE, n, 1, 0) || !lane_array(h, NPY_DOUBLE, n, 1, 0) ||
-                  !lane_array(x, NPY_DOUBLE, n, NX, 0) || !lane_array(k, NPY_DOUBLE, n, NX, 0) ||
-                  !lane_array(pre, NPY_INT, n, 1, 1) || dg == Py_None)))
+    if (step && (!PyArray_CheckExact(h) || PyArray_NDIM((PyArrayObject *)h) != 2)) {
+        PyErr_SetString(PyExc_TypeError, "lanes: h must be an array of (steps, lanes)");
         return NULL;
+    }
+    if (step) ns = PyArray_DIM((PyArrayObject *)h, 0);
+    npy_intp sn = ns * n; /* the rows of (steps, n, ...) */
+    if (!lane_array(t1, NPY_DOUBLE, sn, 1, 0) || !lane_array(k1, NPY_DOUBLE, sn, NX, 1) ||
+        !lane_array(post, NPY_INT, sn, 1, 1) || !lane_array(x1, NPY_DOUBLE, sn, NX, step) ||
+        (dg != Py_None && !lane_array(dg, NPY_DOUBLE, sn, PRPS_NDIAG, 1)) ||
+        (step && (!lane_array(t, NPY_DOUBLE, n, 1, 0) || !lane_array(h, NPY_DOUBLE, sn, 1, 0) ||
+                  !lane_array(x, NPY_DOUBLE, n, NX, 0) || !lane_array(k, NPY_DOUBLE, n, NX, 0) ||
+                  !lane_array(pre, NPY_INT, sn, 1, 1) || !lane_array(m, NPY_LONG, n, 1, 0) ||
+                  dg == Py_None)))
+        return NULL;
+    if (step)
+        for (npy_intp i = 0; i < n; ++i) {
+            long mi = ((const long *)PyArray_DATA((PyArrayObject *)m))[i];
+            if (mi < 0 || mi > ns) {
+                PyErr_Format(PyExc_ValueError, "lanes: m[%ld] = %ld is not in 0..%ld", (long)i, mi,
+                             (long)ns);
+                return NULL;
+            }
+        }
     const prps_ctx **c = (const prps_ctx **)malloc(sizeof(prps_ctx *) * (size_t)(n + 1));
     prps_mode *md = (prps_mode *)malloc(sizeof(prps_mode) * (size_t)(n + 1));
     if (!c || !md) {
@@ -261,7 +278,9 @@ static PyObject *mod_lanes(PyObject *self, PyObject *args)
         md[i] = (prps_mode){o->kind, o->rep, o->chart, o->t_stretch};
     }
     Py_BEGIN_ALLOW_THREADS
-    prps_rhs_lanes(c, md, (long)n, step ? LANE_DATA(t) : NULL, step ? LANE_DATA(h) : NULL,
+    prps_rhs_lanes(c, md, (long)n, (long)ns,
+                   step ? (const long *)PyArray_DATA((PyArrayObject *)m) : NULL,
+                   step ? LANE_DATA(t) : NULL, step ? LANE_DATA(h) : NULL,
                    LANE_DATA(t1), step ? LANE_DATA(x) : NULL, step ? LANE_DATA(k) : NULL,
                    LANE_DATA(x1), LANE_DATA(k1), LANE_DATA(dg),
                    step ? (int *)PyArray_DATA((PyArrayObject *)pre) : NULL,
@@ -273,7 +292,7 @@ static PyObject *mod_lanes(PyObject *self, PyObject *args)
 
 static PyMethodDef mod_methods[] = {
     {"lanes", mod_lanes, METH_VARARGS,
-     "lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes"},
+     "lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes"},
     {"abi", mod_abi, METH_NOARGS, "(the parameter table's sha256, packed doubles, flags)"},
     {NULL, NULL, 0, NULL}};
 

@@ -6,14 +6,18 @@ fixed-step RK4, on the same numbers in the same order:
 
 * the steps: each lane its own step ``dt``, shortened to land on its own breakpoints (the
   reef cut and disreef times after its own line stretch) and its ``t_end``;
-* the right-hand side of all lanes in one C call per stage (:func:`prps.mechanics.fastrhs.lanes`:
-  each state in its own model's context and mode, bit for bit the one-state call);
-* the guards (:func:`prps.integration.simulation.state_problem`), the evaluation cap and the
-  singular-matrix stop at every step;
-* the event values of all lanes in NumPy (the same functions as the events' own,
+* the steps of all lanes in one C call (:func:`prps.mechanics.fastrhs.lanes`: each state in
+  its own model's context and mode, bit for bit the one-state call), up to :data:`STEPS` RK4
+  steps of each lane in a row, each lane's ending where it reaches its next stop;
+* after the call, for every step of every lane, in NumPy: the guards' screen
+  (:func:`prps.integration.simulation.suspect`, then
+  :func:`~prps.integration.simulation.state_problem` on what it flags), the evaluation cap, the
+  singular-matrix stop and the event values (the same functions as the events' own,
   :func:`prps.mechanics.deployment.event_values`, :func:`~prps.mechanics.deployment.recontact_value`,
-  :func:`prps.mechanics.charts.switch_value`); a lane whose event crossed is handed to the one-run
-  code: the crossing located on the step's Hermite interpolant, the step redone to it, the jump.
+  :func:`prps.mechanics.charts.switch_value`). A lane takes its steps up to the first that needs
+  more (a crossing, a suspect state, the cap), which goes to the one-run code: the crossing
+  located on the step's Hermite interpolant, the step redone to it, the jump; that lane's later
+  steps of the call are dropped and stepped again from there.
 
 So a lane's trajectory is the one-run engine's, bit for bit (``tests/test_lanes.py``). A lane
 keeps only what a study's table needs, updated at every state the one-run engine would record:
@@ -57,6 +61,9 @@ _X0, _L = INDEX["x0"], INDEX["L_riser"]
 _S2 = slice(layout.ANGLE_SPANS[layout.BODIES[1]][0], sum(layout.ANGLE_SPANS[layout.BODIES[1]]))
 _MIDDLE = [charts.middle_index(k) for k in range(N_BODIES)]
 _CHARTS = [_SLOT[f"chart_{k}"] for k in range(N_BODIES)]
+#: the RK4 steps of every lane in one C call, at most (a lane's steps end at its first event,
+#: guard, cap or stop, and the rest of that call's steps of that lane are dropped)
+STEPS = 16
 
 
 @dataclass
@@ -152,10 +159,11 @@ def _better(v: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 class _Engine:
-    """The lanes' arrays (rows 0..n-1 in use) and the lock-step RK4 over them."""
+    """The lanes' arrays (rows 0..n-1 in use) and the RK4 steps of all of them together."""
 
-    def __init__(self, slots: int, threads: int) -> None:
+    def __init__(self, slots: int, threads: int, steps: int = 8) -> None:
         self.slots, self.threads = max(1, int(slots)), max(1, int(threads))
+        self.steps = max(1, int(steps))  # the RK4 steps of a C call
         self.call = fastrhs.lanes()
         s, ns = self.slots, len(SLOTS)
         self.n = 0
@@ -163,7 +171,6 @@ class _Engine:
         self.rhs: list = []
         self.T, self.STOP, self.DT, self.TEND = (np.zeros(s) for _ in range(4))
         self.X, self.K = np.zeros((s, N_X)), np.zeros((s, N_X))
-        self.Xb, self.Kb = np.zeros((s, N_X)), np.zeros((s, N_X))  # a step's new X, K
         self.G, self.DIR = np.zeros((s, ns)), np.zeros((s, ns))  # DIR: lane.direction
         self.PAR = np.zeros((s, 9))
         self.CR = np.zeros(s, dtype=int)  # the riser's chart (the recontact function's)
@@ -179,7 +186,7 @@ class _Engine:
         dx = np.empty((n, N_X))
         dg = np.empty((n, len(fastrhs.DIAGNOSTICS))) if diag else None
         status = np.empty(n, dtype=np.intc)
-        self.call(rhs, None, None, np.ascontiguousarray(t, dtype=float), None, None,
+        self.call(rhs, None, None, None, np.ascontiguousarray(t, dtype=float), None, None,
                   np.ascontiguousarray(x), dx, dg, None, status, self.threads)
         return dx, dg, status
 
@@ -202,25 +209,26 @@ class _Engine:
         return v
 
     def _values(self, X: np.ndarray, PAR: np.ndarray, CR: np.ndarray, DIR: np.ndarray) -> np.ndarray:
-        """Every lane's event values at X (n, 24), NaN where its mode has no such event."""
-        G = np.empty((len(X), len(SLOTS)))
-        G[:, _SLOT["splashdown"]] = X[:, _X0]
-        L = X[:, _L]
+        """Every lane's event values at X (..., n, 24): the lanes' states, or their steps'
+        (steps, n, 24); NaN where its mode has no such event."""
+        G = np.empty(X.shape[:-1] + (len(SLOTS),))
+        G[..., _SLOT["splashdown"]] = X[..., _X0]
+        L = X[..., _L]
         for c in (0, 1):
             sel = CR == c
             if sel.all():
                 sel = slice(None)  # every lane in this chart: no copies
             elif not sel.any():
                 continue
-            x2 = charts.dcm(1, c, X[sel, _S2])[:, 0, :]  # x_B2 in B1
-            p = PAR[sel, 6:9] + L[sel, None] * x2
-            G[sel, _SLOT["recontact"]] = recontact_value(
-                p[:, 0], p[:, 1], p[:, 2], L[sel], PAR[sel, 3], PAR[sel, 4], PAR[sel, 5])
+            Ls = L[..., sel]
+            p = PAR[sel, 6:9] + Ls[..., None] * charts.axis(1, c, X[..., sel, _S2])  # x_B2 in B1
+            G[..., sel, _SLOT["recontact"]] = recontact_value(
+                p[..., 0], p[..., 1], p[..., 2], Ls, PAR[sel, 3], PAR[sel, 4], PAR[sel, 5])
         for name, v in event_values(X, SimpleNamespace(L0=PAR[:, 0], L_lines=PAR[:, 1],
                                                        L_full=PAR[:, 2])).items():
-            G[:, _SLOT[name]] = v
-        G[:, _CHARTS] = charts.switch_value(np.sin(X[:, _MIDDLE]))
-        G[np.isnan(DIR)] = np.nan
+            G[..., _SLOT[name]] = v
+        G[..., _CHARTS] = charts.switch_value(np.sin(X[..., _MIDDLE]))
+        np.copyto(G, np.nan, where=np.isnan(DIR))
         return G
 
     # ----- lanes in and out -------------------------------------------------------------------
@@ -229,8 +237,9 @@ class _Engine:
         self.lanes[j], self.rhs[j] = lane, lane.f
         self.T[j], self.X[j], self.K[j] = t, x, k
         self.DIR[j], self.CR[j] = lane.direction, lane.mode.charts[1]
-        self.G[j] = self._values(self.X[j:j + 1], self.PAR[j:j + 1], self.CR[j:j + 1],
-                                 self.DIR[j:j + 1])[0]
+        self.G[j] = np.nan  # its events' values, as the one-run engine has them (_Run.g)
+        for e in lane.events:
+            self.G[j, _SLOT[e.name]] = e.function(t, x)
         self.NFEV[j] = lane.nfev
         if not lane.done(t):
             self.STOP[j] = lane.next_stop(t)
@@ -290,58 +299,90 @@ class _Engine:
         self.n = last
         return res
 
-    # ----- one step of every lane -------------------------------------------------------------
+    # ----- steps of every lane -----------------------------------------------------------------
+    def _schedule(self, T: np.ndarray, STOP: np.ndarray, DT: np.ndarray):
+        """integrate._rk4's step sizes and times for the next :attr:`steps` steps of each lane,
+        its steps ending where it reaches its next stop: H, T1 (steps, n) and the lane's count
+        of steps M (n,). A lane a full step short of its stop after them all steps by dt (what
+        the rule gives there); the others take the rule step by step."""
+        S, n = self.steps, len(T)
+        T1, H = np.empty((S, n)), np.empty((S, n))
+        H[:] = DT
+        t = T
+        for s in range(S):
+            t = np.add(t, DT, out=T1[s])
+        M = np.full(n, S, dtype=np.int64)
+        rest = STOP - T1[-1]
+        for j in np.flatnonzero(~((rest > DT) & (rest > 1e-12 * np.maximum(1.0, np.abs(STOP))))):
+            t, stop, dt = float(T[j]), float(STOP[j]), float(DT[j])
+            for m in range(S):  # integrate._rk4's step, and the stop it reaches (_Lane.next_stop)
+                h = min(dt, stop - t)
+                if stop - (t + h) < 1e-9 * dt:
+                    h = stop - t
+                t = stop if h == stop - t else t + h
+                H[m, j], T1[m, j] = h, t
+                if not stop > t + 1e-12 * max(1.0, abs(stop)):
+                    break
+            M[j] = m + 1
+        return H, T1, M
+
     def step(self) -> list[LaneResult]:
-        n = self.n
+        """Up to :attr:`steps` RK4 steps of every lane in one C call; each lane takes them up to
+        its first step that needs the one-run code (an event's crossing, a guard's suspicion,
+        the evaluation cap, a singular matrix), which is handed to it; the lanes that end are
+        returned."""
+        n, S = self.n, self.steps
         T, X, K, STOP, DT = self.T[:n], self.X[:n], self.K[:n], self.STOP[:n], self.DT[:n]
-        # integrate._rk4's step size, lane by lane
-        h = np.minimum(DT, STOP - T)
-        h = np.where(STOP - (T + h) < 1e-9 * DT, STOP - T, h)
-        T1 = np.where(h == STOP - T, STOP, T + h)
-        X1, K1 = self.Xb[:n], self.Kb[:n]  # the other buffers: they become X, K
-        D1 = np.empty((n, len(fastrhs.DIAGNOSTICS)))
-        pre, post = np.empty(n, dtype=np.intc), np.empty(n, dtype=np.intc)
+        H, T1, M = self._schedule(T, STOP, DT)
+        X1, K1 = np.empty((S, n, N_X)), np.empty((S, n, N_X))
+        D1 = np.empty((S, n, len(fastrhs.DIAGNOSTICS)))
+        pre, post = np.empty((S, n), dtype=np.intc), np.empty((S, n), dtype=np.intc)
         # integrate.rk4_step's stages in C (each lane's numbers the one-run engine's), then f(t1, x1)
-        self.call(self.rhs[:n], T.copy(), h, T1, X, K, X1, K1, D1, pre, post, self.threads)
-        NF = self.NFEV[:n]
-        cap_pre, cap_post = NF + 3 > self.CAP[:n], NF + 4 > self.CAP[:n]
+        self.call(self.rhs[:n], M, T, H, T1, X, K, X1, K1, D1, pre, post, self.threads)
+        NF, ks = self.NFEV[:n], np.arange(S)[:, None]
+        NFs = NF + 4 * ks  # the evaluations before each step
+        cap_pre, cap_post = NFs + 3 > self.CAP[:n], NFs + 4 > self.CAP[:n]
         sing_pre, sing_post = pre != 0, post != 0
-        guard = simulation.suspect(X1)
+        guard = simulation.suspect(X1.reshape(S * n, N_X)).reshape(S, n)
         DIR = self.DIR[:n]
         G1 = self._values(X1, self.PAR[:n], self.CR[:n], DIR)
         G0 = self.G[:n]
-        down, up = (G0 > 0) & (G1 <= 0), (G0 < 0) & (G1 >= 0)  # integrate._crossed
-        crossed = (((DIR <= 0) & down) | ((DIR >= 0) & up)).any(axis=1)
-        special = cap_pre | sing_pre | guard | cap_post | sing_post | crossed
-        some = special.any()
-        # the lanes' states before the step, where the one-run code takes over
-        before = {j: (float(T[j]), X[j].copy(), K[j].copy(), G0[j].copy(), int(NF[j]))
-                  for j in np.flatnonzero(special)} if some else {}
-        # every lane steps (those taken over are set again below)
-        self.X, self.Xb, self.K, self.Kb = self.Xb, self.X, self.Kb, self.K
-        T[:], G0[:] = T1, G1
-        NF += 4
-        V, P = self._peak_values(D1), self.PK[:n]
-        better = _better(V, P)
-        if some:
-            better &= ~special[:, None]
-        P[better] = V[better]
-        self.PKT[:n][better[:, 0]] = T1[better[:, 0]]
+        Gp = np.concatenate((G0[None], G1[:-1]))  # each step's values at its start
+        down, up = (Gp > 0) & (G1 <= 0), (Gp < 0) & (G1 >= 0)  # integrate._crossed
+        crossed = (((DIR <= 0) & down) | ((DIR >= 0) & up)).any(axis=-1)
+        special = (cap_pre | sing_pre | guard | cap_post | sing_post | crossed) & (ks < M)
+        spec = special.any(axis=0)
+        A = np.where(spec, special.argmax(axis=0), M)  # the plain steps each lane takes
+        # the lanes at the end of their plain steps
+        li, last = np.arange(n), np.maximum(A - 1, 0)
+        took = slice(None) if A.all() else np.flatnonzero(A)
+        rows = li[took]
+        X[took], K[took] = X1[last[took], rows], K1[last[took], rows]
+        T[took], G0[took] = T1[last[took], rows], G1[last[took], rows]
+        NF += 4 * A
+        # the peaks over the plain steps (the first of equal values; a NaN, once, stays)
+        V = np.where((ks < A)[..., None], self._peak_values(D1), -np.inf)
+        at = V.argmax(axis=0)
+        best = np.take_along_axis(V, at[None], axis=0)[0]
+        P = self.PK[:n]
+        better = _better(best, P)
+        P[better] = best[better]
+        b0 = better[:, 0]
+        self.PKT[:n][b0] = T1[at[b0, 0], li[b0]]
         ended: list[tuple[int, tuple]] = []
-        for j, old in before.items():
-            flags = (cap_pre[j], sing_pre[j], guard[j], cap_post[j], sing_post[j])
-            ended.append((j, self._special(j, old, flags, float(T1[j]), X1[j].copy(),
-                                           K1[j].copy(), G1[j].copy(), D1[j])))
+        for j in np.flatnonzero(spec):
+            s = A[j]
+            old = (float(T[j]), X[j].copy(), K[j].copy(), G0[j].copy(), int(NF[j]))
+            flags = (cap_pre[s, j], sing_pre[s, j], guard[s, j], cap_post[s, j], sing_post[s, j])
+            ended.append((j, self._special(j, old, flags, float(T1[s, j]), X1[s, j].copy(),
+                                           K1[s, j].copy(), G1[s, j].copy(), D1[s, j])))
         TEND = self.TEND[:n]
+        plain = ~spec
         done = ~(T < TEND - 1e-12 * np.maximum(1.0, np.abs(TEND)))  # _Lane.done
-        if some:
-            done &= ~special
-        for j in np.flatnonzero(done):
+        for j in np.flatnonzero(done & plain):
             ended.append((j, ("complete", "", float(T[j]), self.X[j].copy(), None)))
         # the next breakpoint (_Lane.next_stop), for the lanes that reached theirs
-        reached = ~done & ~(STOP > T + 1e-12 * np.maximum(1.0, np.abs(STOP)))
-        if some:
-            reached &= ~special
+        reached = plain & ~done & ~(STOP > T + 1e-12 * np.maximum(1.0, np.abs(STOP)))
         for j in np.flatnonzero(reached):
             STOP[j] = self.lanes[j].next_stop(float(T[j]))
         out = []
@@ -366,7 +407,8 @@ class _Engine:
         hit = integrate._first_crossing(
             lane.events, g0, g1l, t, t1,
             lambda s: integrate._hermite(t, x, k, t1, x1, k1, s))
-        if hit is None:  # a guard's suspicion only: the plain step (the row holds it)
+        if hit is None:  # a guard's suspicion only: the plain step
+            self.T[j], self.X[j], self.K[j], self.G[j] = t1, x1, k1, g1
             self.NFEV[j] = lane.nfev
             self._peak(j, self._peak_values(d1[None])[0], t1)
             if lane.done(t1):
@@ -428,12 +470,12 @@ def _stopped(lane: _Lane, flags, here: tuple, t1: float, x1: np.ndarray) -> tupl
     return None
 
 
-def run(jobs: Iterable[tuple[Any, Model]], slots: int = 64, threads: int = 1
+def run(jobs: Iterable[tuple[Any, Model]], slots: int = 64, threads: int = 1, steps: int = STEPS
         ) -> Iterator[LaneResult]:
     """Integrate the runs of ``jobs`` ((key, model) pairs, each model :func:`supported`), up to
-    ``slots`` at once; yield each run's :class:`LaneResult` as it ends (a finished run's slot
-    takes the next job)."""
-    eng = _Engine(slots, threads)
+    ``slots`` at once, ``steps`` RK4 steps of them per C call; yield each run's
+    :class:`LaneResult` as it ends (a finished run's slot takes the next job)."""
+    eng = _Engine(slots, threads, steps)
     pending = iter(jobs)
     more = True
     with np.errstate(all="ignore"):  # a diverging lane is stopped by its guard, not warned about

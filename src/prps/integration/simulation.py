@@ -90,9 +90,11 @@ def state_problem(t: float, x: np.ndarray, mode: Mode | None = None) -> str | No
 def suspect(X: np.ndarray) -> np.ndarray:
     """Rows of X (n, 24) that :func:`state_problem` may refuse (a superset: the batched engine
     asks it about these only; it runs under ``numpy.errstate(all="ignore")``)."""
-    v = X[:, _VEL]
-    return (~np.isfinite(X).all(axis=1) | (X[:, INDEX["L_riser"]] < MIN_RISER_LENGTH)
-            | (np.abs(X[:, :8]) > MAX_ANGLE).any(axis=1)
+    v, a = X[:, _VEL], X[:, :8]
+    # a row's sum is not finite where one of its numbers is not (or where they overflow it); an
+    # angle past MAX_ANGLE makes the angles' sum of squares pass MAX_ANGLE**2
+    return (~np.isfinite(np.einsum("ij->i", X)) | (X[:, INDEX["L_riser"]] < MIN_RISER_LENGTH)
+            | (np.einsum("ij,ij->i", a, a) > (MAX_ANGLE * (1 - 1e-9)) ** 2)
             | (np.einsum("ij,ij->i", v, v) > (MAX_SPEED * (1 - 1e-9)) ** 2))
 
 

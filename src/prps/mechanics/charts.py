@@ -59,6 +59,11 @@ def dcm(k: int, chart: int, angles: np.ndarray) -> np.ndarray:
     return gen.CHARTS[BODIES[k], chart][0](angles)
 
 
+def axis(k: int, chart: int, angles: np.ndarray) -> np.ndarray:
+    """Body k's x axis in its parent's frame (the first row of :func:`dcm`), (..., 3)."""
+    return gen.CHARTS[BODIES[k], chart][3](angles)
+
+
 def gamma(k: int, chart: int, angles: np.ndarray) -> np.ndarray:
     return gen.CHARTS[BODIES[k], chart][1](angles)
 

@@ -110,7 +110,7 @@ class Deployment:
         chart = charts_in_use[1]
 
         def f(t: float, x: np.ndarray) -> float:
-            x2 = charts.dcm(1, chart, x[s2])[0]  # x_B2 in B1: the first row of B2_C_B1
+            x2 = charts.axis(1, chart, x[s2])  # x_B2 in B1: the first row of B2_C_B1
             p = r_J1 + x[_L] * x2
             return float(recontact_value(p[0], p[1], p[2], x[_L], d, R, H, math.hypot, max, min))
 

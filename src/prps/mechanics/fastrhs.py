@@ -324,17 +324,19 @@ def has_lanes() -> bool:
 
 
 def lanes():
-    """The extension's ``lanes(rhs, t, h, t1, x, k, x1, k1, dg, pre, post, threads)``, for a
+    """The extension's ``lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads)``, for a
     study's lanes (:mod:`prps.integration.lanes`): lane i of n in the context and mode of the
     compiled callable ``rhs[i]`` (:meth:`FastRhs.bound`, a list).
 
-    With ``h``: one classical RK4 step of each lane from ``(t[i], x[i])`` with ``k[i] = f(t, x)``
-    by ``h[i]`` to ``t1[i]`` (the operations of :func:`prps.integration.integrate.rk4_step`, in
-    its order), into ``x1``, ``k1 = f(t1, x1)`` (n, 24), ``dg`` (n, len(DIAGNOSTICS)): the loads
-    diagnostics of (t1, x1); ``pre`` (n,) int32: a singular matrix in a stage (k2, k3, k4),
-    ``post``: in k1. With ``t``, ``h``, ``k``, ``pre`` None: ``k1 = f(t1, x1)`` only (``dg``
-    may be None). Every lane's numbers are bit for bit the one-state call's. Raises
-    NoCompilerError where there is no extension."""
+    With ``h``: ``m[i]`` (int64, n) classical RK4 steps of lane i, from ``(t[i], x[i])`` with
+    ``k[i] = f(t, x)``, step s by ``h[s, i]`` to ``t1[s, i]`` ((steps, n); the operations of
+    :func:`prps.integration.integrate.rk4_step`, in its order), into ``x1[s, i]``,
+    ``k1[s, i] = f(t1, x1)`` (steps, n, 24), ``dg[s, i]`` (steps, n, len(DIAGNOSTICS)): the loads
+    diagnostics of (t1, x1); ``pre[s, i]`` (int32): a singular matrix in a stage (k2, k3, k4),
+    ``post``: in k1; step s + 1 starts from step s's (t1, x1, k1). With ``m``, ``t``, ``h``,
+    ``k``, ``pre`` None: ``k1 = f(t1, x1)`` only ((n,), (n, 24); ``dg`` may be None). Every
+    lane's numbers are bit for bit the one-state call's. Raises NoCompilerError where there is
+    no extension."""
     ext = _load_ext()
     if ext is None:
         raise NoCompilerError("prps.mechanics.fastrhs: the batched engine needs the CPython "

@@ -133,9 +133,10 @@ def build_library(source: str | None = None) -> Path | None:
     """
     if source is not None:
         return compile_cached(source, "prps_kinematics", _KIN_FLAGS)
-    key = (os.environ.get("CC"), os.environ.get("PATH"), str(_cache_dir()))
+    env = os.environ
+    key = (env.get("CC"), env.get("PATH"), env.get("PRPS_CACHE_DIR"), env.get("HOME"))
     lib = _built.get(key)  # a study builds thousands of models: hash the source once
-    if lib is None or not lib.exists():
+    if lib is None or not os.path.exists(lib):
         source = resources.files("prps_generated").joinpath("kinematics.c").read_text()
         lib = _built[key] = compile_cached(source, "prps_kinematics", _KIN_FLAGS)
     return lib

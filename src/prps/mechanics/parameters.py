@@ -68,6 +68,8 @@ def pack(model) -> tuple[np.ndarray, np.ndarray]:
                 raise ValueError(f"an aerodynamic polynomial has {len(c)} coefficients, at most "
                                  f"{N_POLY} are supported")
             v[f"{key}_{name}"] = np.pad(np.asarray(c, float), (0, N_POLY - len(c)))
+    for key in ("pay", "par"):  # the fits' cosine and sine, once per case (codegen/models.py aero)
+        v[f"{key}_cos_fit"], v[f"{key}_sin_fit"] = math.cos(v[f"{key}_fit"]), math.sin(v[f"{key}_fit"])
     if isinstance(atm, GridAtmosphere):
         kind, n_atm = ATM_GRID, atm.rho_coef.shape[0]
         v.update(atm_H0=atm.H0_m, atm_inv_dH=atm._inv_dH, atm_radius=atm.earth_radius_m,
