@@ -240,7 +240,8 @@ def snatch_tension(L, dL, K, L_full, zeta) -> sp.Expr:
 def twist_pair(C1: sp.Matrix, C3: sp.Matrix, W1: sp.Matrix, W3: sp.Matrix, k, c) -> sp.Matrix:
     """The line-twist pair, in N: on B3 (minus it on B1). tau is the twist angle about X of the
     swing-twist decomposition of B1_C_B3 (in [-pi, pi]), V = k tau^2 / 2; the pair is
-    -(k tau + c tau_dot) n with n = (x1 + x3)/(1 + x1.x3), tau_dot = (w3 - w1).n."""
+    -(k tau + c tau_dot) n with n = (x1 + x3)/(1 + x1.x3), tau_dot = (w3 - w1).n; without a
+    twist model (k = c = 0) nothing (the C kernel then skips the twist angle's atan2)."""
     R = C1.T * C3
     qw = sp.sqrt(sp.Max(1 + R[0, 0] + R[1, 1] + R[2, 2], 0))
     qx = sp.sqrt(sp.Max(1 + R[0, 0] - R[1, 1] - R[2, 2], 0))
@@ -249,7 +250,8 @@ def twist_pair(C1: sp.Matrix, C3: sp.Matrix, W1: sp.Matrix, W3: sp.Matrix, k, c)
     x1, x3 = C1[:, 0], C3[:, 0]
     n = (x1 + x3) / (1 + dot(x1, x3))
     rate = dot(W3 - W1, n)
-    return -(k * tau + c * rate) * n
+    twist = sp.Piecewise((k * tau + c * rate, sp.Or(sp.Gt(k, 0), sp.Gt(c, 0))), (0, True))
+    return -twist * n
 
 
 def alignment_pair(C2: sp.Matrix, C3: sp.Matrix, W2: sp.Matrix, W3: sp.Matrix, k, c) -> sp.Matrix:
