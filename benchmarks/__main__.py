@@ -37,6 +37,7 @@ import resource
 import statistics
 import sys
 import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -195,6 +196,11 @@ def numpy_batch_vs_pydy(seconds: float, rounds: int, n: int = N_BIG) -> dict:
         worst = min(ratios, key=ratios.get)
         out["worst_ratio_over_pydy_one_state"] = ratios[worst]
         out["worst_at"] = worst.split("/", 1)[1]
+    # NumPy's own ceiling: one multiplication of two n-arrays into a new one (what every flop of
+    # a lambdified kernel is at best), per element
+    a, b = np.random.default_rng(0).random((2, n))
+    reps = [timeit.timeit(lambda: a * b, number=200) / 200 for _ in range(rounds)]
+    out["numpy_multiply_ns_per_element"] = min(reps) / n * 1e9
     return out
 
 
@@ -649,6 +655,15 @@ def targets(res: dict) -> list[dict]:
                f"{b['pydy_cython_per_s'] / 1e3:.1f} k/s (20x = {20 * b['pydy_cython_per_s'] / 1e6:.2f} M/s)")
         out.append({"target": f"issue 12: numpy, batch of {N_BIG}, >= 20x PyDy-Cython's one-state "
                               "rate", "figure": fig, "status": _met(w >= 20.0)})
+        ns, fl = b.get("numpy_multiply_ns_per_element"), res.get("flops_per_evaluation", {})
+        if ns and fl.get("total_flight"):
+            floor = fl["total_flight"] * ns / 1e3  # us a state, every flop one array operation
+            need = 1e6 / (20 * b["pydy_cython_per_s"])
+            out.append({"target": "(info) numpy's ceiling for that target", "figure":
+                        f"a * b on {N_BIG} doubles: {ns:.3g} ns an element; {fl['total_flight']} "
+                        f"flops an evaluation at that rate: >= {floor:.3g} us a state on one core "
+                        f"({floor / 2:.3g} us on two), where 20x PyDy needs {need:.3g} us",
+                        "status": "info"})
     else:
         out.append({"target": "issue 12: numpy batch >= 20x PyDy-Cython",
                     "figure": "PyDy-Cython unavailable", "status": "n/a"})
