@@ -328,7 +328,8 @@ def many_trajectories(n: int, quick: bool) -> dict:
 
 def dispersion_runs(n: int, big: int) -> dict:
     """Issue 13: a dispersion study of end_to_end_dispersed, seed 1, 2 local processes, on the
-    batched engine and on the one-at-a-time engine (--no-batch), the same n runs; the batched
+    batched engine and on the one-at-a-time engine (--no-batch), the same n runs (the batched one
+    before and twice after the other, its rate and wall the median of the three); the batched
     engine also on ``big`` runs (how the time grows with the count) and on a Dask LocalCluster."""
     import csv
     import tempfile
@@ -354,8 +355,21 @@ def dispersion_runs(n: int, big: int) -> dict:
             return list(csv.DictReader(fh))
 
     with tempfile.TemporaryDirectory() as tmp:
+        # the batched study before and twice after the one-at-a-time one (the host's load drifts
+        # over the minutes the latter takes): its rate the median of the three, each the same table
         batched = study("batched", n, batch_size=batch)
         one = study("no_batch", n, batch_size=8, batched=False)
+        rates, walls = [out["batched_runs_per_s"]], [out["batched_wall_s"]]
+        for again in ("batched_again", "batched_third"):
+            if study(again, n, batch_size=batch) != batched:
+                raise RuntimeError(f"{again}: the batched engine's table changed between runs")
+            rates.append(out.pop(f"{again}_runs_per_s"))
+            walls.append(out.pop(f"{again}_wall_s"))
+            for k in ("outcomes", "engine"):
+                out.pop(f"{again}_{k}")
+        out["batched_runs_per_s_rounds"], out["batched_wall_s_rounds"] = rates, walls
+        out["batched_runs_per_s"] = float(statistics.median(rates))
+        out["batched_wall_s"] = float(statistics.median(walls))
         out["batched_over_no_batch_runs_per_s"] = (out["batched_runs_per_s"]
                                                    / out["no_batch_runs_per_s"])
         worst, differ = 0.0, []
@@ -702,7 +716,9 @@ def targets(res: dict) -> list[dict]:
     r = d["batched_over_no_batch_runs_per_s"]
     out.append({"target": "issue 13: prps montecarlo end_to_end_dispersed, batched >= 10x the runs/s "
                           "of --no-batch (the same study, 2 processes)",
-                "figure": f"{r:.3g}x: {d['batched_runs_per_s']:.3g} vs {d['no_batch_runs_per_s']:.3g} "
+                "figure": f"{r:.3g}x: {d['batched_runs_per_s']:.3g} (median of "
+                          f"{', '.join(f'{v:.3g}' for v in d.get('batched_runs_per_s_rounds', []))}) "
+                          f"vs {d['no_batch_runs_per_s']:.3g} "
                           f"runs/s over {n} runs; tables differ only in {d['tables_differ_in_columns']} "
                           f"(max rel {d['tables_max_rel_diff']:.2g})",
                 "status": _met(r >= 10.0) if not res["machine"]["quick"] else "n/a (quick)"})
