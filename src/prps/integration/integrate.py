@@ -104,6 +104,16 @@ def rk4_step(f: Rhs, t: float, x: np.ndarray, h: float, k1: np.ndarray | None = 
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def step_to(t: float, dt: float, stop: float) -> tuple[float, float]:
+    """The fixed step from t towards ``stop``: its size (dt, or what is left to the stop when
+    that is less, or less than 1e-9 dt more) and where it ends (the stop itself when it gets
+    there)."""
+    h = min(dt, stop - t)
+    if stop - (t + h) < 1e-9 * dt:
+        h = stop - t
+    return h, (stop if h == stop - t else t + h)
+
+
 def _crossed(g0: float, g1: float, direction: float) -> bool:
     if direction < 0:
         return g0 > 0 >= g1
@@ -216,12 +226,8 @@ def _rk4(run: _Run, dt: float) -> Solution:
     k = fc(t, x)
     g = run.g(t, x)
     while t < run.t_end - 1e-12 * max(1.0, abs(run.t_end)):
-        stop = run.next_stop(t)
-        h = min(dt, stop - t)
-        if stop - (t + h) < 1e-9 * dt:
-            h = stop - t
+        h, t1 = step_to(t, dt, run.next_stop(t))
         x1 = rk4_step(fc, t, x, h, k)
-        t1 = stop if h == stop - t else t + h
         reason = run.problem.check(t1, x1, run.mode)
         if reason:  # before any event: a diverged step must not end in one
             run.add(t1, x1)  # the state refused, kept whole (the last sane one is returned too)
@@ -381,9 +387,7 @@ def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
     calls += 1
     for stop in stops:
         while t < stop - 1e-12 * max(1.0, abs(stop)) and active.size:
-            h = min(dt, stop - t)
-            if stop - (t + h) < 1e-9 * dt:
-                h = stop - t
+            h, t1 = step_to(t, dt, stop)
             # the classical stages; the sum K + 2 k2 + 2 k3 + k4 accumulated in place
             k2 = f(t + h / 2, Xa + (h / 2) * K)
             acc = k2 * 2.0
@@ -395,7 +399,6 @@ def rk4_many(f: Rhs, X0: np.ndarray, t_end: float, dt: float, ground: int,
             acc *= h / 6
             X1 = acc
             X1 += Xa
-            t1 = stop if h == stop - t else t + h
             good = np.isfinite(X1).all(axis=1)
             all_good = bool(good.all())
             calls += 4

@@ -161,7 +161,7 @@ def _better(v: np.ndarray, p: np.ndarray) -> np.ndarray:
 class _Engine:
     """The lanes' arrays (rows 0..n-1 in use) and the RK4 steps of all of them together."""
 
-    def __init__(self, slots: int, threads: int, steps: int = 8) -> None:
+    def __init__(self, slots: int, threads: int, steps: int = STEPS) -> None:
         self.slots, self.threads = max(1, int(slots)), max(1, int(threads))
         self.steps = max(1, int(steps))  # the RK4 steps of a C call
         self.call = fastrhs.lanes()
@@ -315,12 +315,9 @@ class _Engine:
         rest = STOP - T1[-1]
         for j in np.flatnonzero(~((rest > DT) & (rest > 1e-12 * np.maximum(1.0, np.abs(STOP))))):
             t, stop, dt = float(T[j]), float(STOP[j]), float(DT[j])
-            for m in range(S):  # integrate._rk4's step, and the stop it reaches (_Lane.next_stop)
-                h = min(dt, stop - t)
-                if stop - (t + h) < 1e-9 * dt:
-                    h = stop - t
-                t = stop if h == stop - t else t + h
-                H[m, j], T1[m, j] = h, t
+            for m in range(S):  # integrate._rk4's steps, to the stop they reach (_Lane.next_stop)
+                H[m, j], t = integrate.step_to(t, dt, stop)
+                T1[m, j] = t
                 if not stop > t + 1e-12 * max(1.0, abs(stop)):
                     break
             M[j] = m + 1

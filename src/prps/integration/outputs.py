@@ -94,6 +94,13 @@ def _parachute_centre(model: Model, x: np.ndarray, mode: Mode, kin, ms) -> np.nd
         pack + lines_out)[:, None]
 
 
+def east_north(model: Model, y, z):
+    """East and north of the point at (y, z) in N (numbers or arrays): Y = c E - s N,
+    Z = s E + c N, with c, s the cosine and sine of the launch azimuth."""
+    c, s = np.cos(model.wind.azimuth), np.sin(model.wind.azimuth)
+    return y * c + z * s, -y * s + z * c
+
+
 def series(model: Model, t: np.ndarray, x: np.ndarray, modes: list[Mode] | None = None
            ) -> dict[str, np.ndarray]:
     """Every series of :data:`UNITS` at times ``t`` (n,) and states ``x`` (n, 24) in ``modes``
@@ -105,7 +112,6 @@ def series(model: Model, t: np.ndarray, x: np.ndarray, modes: list[Mode] | None 
     out: dict[str, np.ndarray] = {name: np.full(n, np.nan) for name in UNITS}
     out["t"] = t
     deg = np.degrees
-    c, s = np.cos(model.wind.azimuth), np.sin(model.wind.azimuth)
     for i0, i1, mode in _blocks(modes):
         sl = slice(i0, i1)
         tt, xx = t[sl], x[sl]
@@ -121,8 +127,7 @@ def series(model: Model, t: np.ndarray, x: np.ndarray, modes: list[Mode] | None 
             out[f"phi_{body}_N_deg"][sl] = deg(ph_)
         for name, pos in (("O1", kin.points[:, 0]), ("O3", _parachute_centre(model, xx, mode, kin, ms))):
             out[f"{name}_x"][sl], out[f"{name}_y"][sl], out[f"{name}_z"][sl] = pos.T
-            out[f"{name}_east"][sl] = pos[:, 1] * c + pos[:, 2] * s  # Y = c E - s N, Z = s E + c N
-            out[f"{name}_north"][sl] = -pos[:, 1] * s + pos[:, 2] * c
+            out[f"{name}_east"][sl], out[f"{name}_north"][sl] = east_north(model, pos[:, 1], pos[:, 2])
         out["alpha_pay_deg"][sl], out["alpha_par_deg"][sl] = deg(loads.alpha_pay), deg(loads.alpha_par)
         out["dynamic_pressure_pay"][sl], out["dynamic_pressure_par"][sl] = loads.q_pay, loads.q_par
         out["wake_factor"][sl] = loads.wake_factor

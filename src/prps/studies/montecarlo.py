@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from prps.integration import lanes
+from prps.integration import lanes, outputs
 from prps.integration.simulation import OUTCOMES as RUN_OUTCOMES
 from prps.integration.simulation import simulate
 from prps.io import outdir as od
@@ -153,11 +153,8 @@ def _simulated(row: dict[str, Any], model: Model) -> dict[str, Any]:
 
 
 def _landing(model: Model, x: np.ndarray) -> tuple[float, float]:
-    """East and north of the payload's mass centre O1 = (x0, y0, z0) at state x, as
-    prps.integration.outputs.series gives them."""
-    c, s = np.cos(model.wind.azimuth), np.sin(model.wind.azimuth)
-    y, z = x[INDEX["y0"]], x[INDEX["z0"]]
-    return y * c + z * s, -y * s + z * c
+    """East and north of the payload's mass centre O1 = (x0, y0, z0) at state x."""
+    return outputs.east_north(model, x[INDEX["y0"]], x[INDEX["z0"]])
 
 
 def run_lanes(case: Case, dispersions, seed: int, runs: tuple[int, ...],
