@@ -22,7 +22,6 @@ Sections (each key of the JSON; the printed table follows it):
 * ``dispersion_study``: runs per second of a ``prps.studies.montecarlo.Study`` of end_to_end_dispersed;
 * ``flops_per_evaluation``: operations counted in the generated C, per mode;
 * ``breakdown_numpy``: where a NumPy evaluation goes (one state and a batch of 4096);
-* ``breakdown_c_per_state``: where a C evaluation goes (a ``-DPRPS_PROFILE`` build).
 """
 
 from __future__ import annotations
@@ -220,12 +219,10 @@ def phase_weights() -> dict[str, dict[str, float]]:
 
 def c_vs_today(seconds: float, rounds: int, quick: bool) -> dict:
     """The C backend against e32c387 (``benchmarks/today.py``): per phase, per case (the phases
-    weighted by their share of the end_to_end run, and equally), and the C stages side by
-    side."""
+    weighted by their share of the end_to_end run, and equally)."""
     from benchmarks.today import compare
 
-    return compare(seconds, rounds, N_BIG, weights=phase_weights(),
-                   profile_n=256 if quick else N_BIG, profile_rounds=1 if quick else 7)
+    return compare(seconds, rounds, N_BIG, weights=phase_weights())
 
 
 def batched(seconds: float, sizes) -> dict:
@@ -516,59 +513,6 @@ def breakdown_numpy(quick: bool) -> dict:
     return res
 
 
-C_STAGES = ("mass_properties", "kinematics_kernel", "eq3_matrix_generated", "ldlt_factor",
-            "loads", "eq3_right_side_and_solve")
-
-
-def breakdown_c(quick: bool) -> dict:
-    """Where one C evaluation spends its time: a build of prps_rhs.c with -DPRPS_PROFILE (a clock
-    read between stages, its own cost taken off), one thread, 4096 states per phase (256 quick),
-    every mode of both cases; per stage the least of 9 passes (preemptions only add)."""
-    import ctypes
-
-    from prps.mechanics import fastrhs, parameters
-
-    path = kinematics.compile_cached(fastrhs.source(), "prps_rhs_profile",
-                                     fastrhs._FLAGS + ["-DPRPS_PROFILE"])
-    if path is None:
-        return {"_": "no C compiler"}
-    lib = fastrhs.bind(ctypes.CDLL(str(path)))
-    if not hasattr(lib, "prps_rhs_profile"):
-        return {"_": "prps_rhs.c has no PRPS_PROFILE build"}
-    lib.prps_rhs_profile.argtypes = [ctypes.c_void_p]
-    lib.prps_rhs_profile.restype = None
-    n = 256 if quick else N_BIG
-    res = {}
-    for label, m, t, mode in phases("numpy"):
-        P, F = parameters.pack(m)
-        F = np.ascontiguousarray(F.astype(np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")))
-        arrays = (np.ascontiguousarray(P, dtype=float), F, parameters.atmosphere_table(m),
-                  parameters.wind_table(m))
-        ctx = lib.prps_rhs_new(*(a.ctypes.data for a in arrays))
-        args = fastrhs.mode_args(m, mode)
-        X = phase_state(m, mode, n=n)
-        out, status = np.empty_like(X), np.empty(n, dtype=np.intc)
-        prof = np.empty(len(C_STAGES) + 1)
-
-        def run(ctx=ctx, args=args, t=t, X=X, out=out, status=status):
-            lib.prps_rhs_eval(ctx, *args, n, t, X.ctypes.data, out.ctypes.data,
-                              status.ctypes.data, 1)
-
-        run()
-        lib.prps_rhs_profile(prof.ctypes.data)  # discard the warm-up
-        per_rep = []
-        for _ in range(2 if quick else 9):
-            run()
-            lib.prps_rhs_profile(prof.ctypes.data)
-            per_rep.append(prof[:-1].copy())
-        lib.prps_rhs_free(ctx)
-        med = np.min(per_rep, axis=0) * 1e6  # the least per stage: preemptions only add
-        row = {k: float(v) for k, v in zip(C_STAGES, med, strict=True)}
-        row["total"] = float(med.sum())
-        res[f"{label}_us"] = row
-    return res
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (the test suite's smoke run)")
@@ -593,7 +537,6 @@ def main(argv=None) -> int:
         ("dispersion_study", lambda: dispersion_runs(4 if a.quick else 1000, 0 if a.quick else 10000)),
         ("flops_per_evaluation", flops),
         ("breakdown_numpy", lambda: breakdown_numpy(a.quick)),
-        ("breakdown_c_per_state", lambda: breakdown_c(a.quick)),
     )
     for name, fn in sections:
         t0 = time.perf_counter()

@@ -146,70 +146,6 @@ def _callables(n_batch: int) -> tuple[dict, dict]:
     return fns, info
 
 
-#: the stages of prps_rhs.c's -DPRPS_PROFILE build (the same in both trees)
-C_STAGES = ("mass_properties", "kinematics_kernel", "eq3_matrix_generated", "ldlt_factor",
-            "loads", "eq3_right_side_and_solve")
-
-
-def _profilers(n: int) -> dict:
-    """phase -> run() -> seconds per state in each C stage, from a -DPRPS_PROFILE build of this
-    tree's C (one thread, n states)."""
-    import ctypes
-
-    import prps
-
-    fastrhs, kinematics = _prps("fastrhs"), _prps("kinematics")
-
-    new_api = hasattr(prps.Model, "initial_mode")
-    path = kinematics.compile_cached(fastrhs.source(), "prps_rhs_profile",
-                                     fastrhs._FLAGS + ["-DPRPS_PROFILE"])
-    if path is None:
-        raise RuntimeError("no C compiler")
-    lib = fastrhs.bind(ctypes.CDLL(str(path)))
-    lib.prps_rhs_profile.argtypes = [ctypes.c_void_p]
-    lib.prps_rhs_profile.restype = None
-    cases = Path(prps.__file__).parent / "cases"
-    keep: list = []  # the arrays the contexts point into
-    runs = {}
-    for name, phases in PHASES.items():
-        m = prps.Model(prps.load_case(cases / f"{name}.toml"))
-        if new_api:
-            parameters = _prps("parameters")
-
-            P, F = parameters.pack(m)
-            F = np.ascontiguousarray(F.astype(np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")))
-            arrays = (np.ascontiguousarray(P, dtype=float), F, parameters.atmosphere_table(m),
-                      parameters.wind_table(m))
-        else:
-            arrays = fastrhs._pack(m)
-        keep.append(arrays)
-        ctx = lib.prps_rhs_new(*(a.ctypes.data for a in arrays))
-        for phase, t, kind, ts in phases:
-            if new_api:
-                mode = new_mode(m, kind, ts)
-                X = state(m.initial_state(), m.params.L0, m.deployment.L_full, m.kind(mode),
-                          seed=1, n=n)
-                head = fastrhs.mode_args(m, mode)
-            else:
-                X = state(m.initial_state(), m.params.L0, math.nan, "flight", seed=1, n=n)
-                head = ()
-            out, status = np.empty_like(X), np.empty(n, dtype=np.intc)
-            keep.append((X, out, status))
-            prof = np.empty(len(C_STAGES) + 1)
-
-            def run(ctx=ctx, head=head, t=t, X=X, out=out, status=status, prof=prof):
-                lib.prps_rhs_profile(prof.ctypes.data)  # reset
-                lib.prps_rhs_eval(ctx, *head, n, t, X.ctypes.data, out.ctypes.data,
-                                  status.ctypes.data, 1)
-                lib.prps_rhs_profile(prof.ctypes.data)
-                return [float(v) for v in prof[:-1]]
-
-            run()
-            runs[f"{name}/{phase}"] = run
-    runs["_keep"] = keep
-    return runs
-
-
 def main() -> int:
     import prps
 
@@ -218,7 +154,6 @@ def main() -> int:
         sys.stdout.flush()
 
     fns: dict = {}
-    profilers: dict = {}
     for line in sys.stdin:
         cmd = json.loads(line)
         try:
@@ -228,11 +163,6 @@ def main() -> int:
                      "api": "modes" if hasattr(prps.Model, "initial_mode") else "time-driven"})
             elif cmd["cmd"] == "rate":
                 say({"rate": rate(fns[cmd["key"]], float(cmd["seconds"]), repeats=1)})
-            elif cmd["cmd"] == "profile":  # one pass over every phase: us per state per stage
-                if not profilers:
-                    profilers = _profilers(int(cmd["n"]))
-                say({"profile": {k: [v * 1e6 for v in f()] for k, f in profilers.items()
-                                 if k != "_keep"}})
             elif cmd["cmd"] == "quit":
                 say({"bye": True})
                 return 0

@@ -120,18 +120,6 @@ def _time_rounds(workers: dict, rounds: int, seconds: float, n_batch: int) -> di
     return rates
 
 
-def _profile_rounds(workers: dict, rounds: int, n: int) -> dict:
-    """old/new -> one {phase: [us per state per stage]} per pass (interleaved), or {"error"}."""
-    profiles: dict = {"old": [], "new": []}
-    try:
-        for r in range(rounds):
-            for which in (("old", "new") if r % 2 == 0 else ("new", "old")):
-                profiles[which].append(workers[which].ask({"cmd": "profile", "n": n})["profile"])
-    except RuntimeError as e:
-        return {"error": str(e)}
-    return profiles
-
-
 def _per_phase(rates: dict) -> dict:
     out = {}
     for key, new in rates["new"].items():
@@ -184,25 +172,6 @@ def _per_case(rates: dict, weights: dict, rounds: int, n_batch: int) -> tuple[di
     return cases, used
 
 
-def _stages(profiles: dict):
-    import numpy as np
-
-    from benchmarks.cworker import C_STAGES
-
-    if "error" in profiles:
-        return f"unavailable: {profiles['error']}"
-    stages = {}
-    for phase in profiles["new"][0]:
-        # the least over the passes, stage by stage: a pass is ~1 ms a stage, so one preemption
-        # of this shared machine's scheduler adds ~1 us a state to one stage of that pass
-        new = np.min([p[phase] for p in profiles["new"]], axis=0)
-        old = np.min([p[phase] for p in profiles["old"]], axis=0)
-        stages[phase] = {st: {"new": float(a), "old": float(b)}
-                         for st, a, b in zip((*C_STAGES, "total"), [*new, new.sum()],
-                                             [*old, old.sum()], strict=True)}
-    return stages
-
-
 def _start(tmp: Path, n_batch: int) -> tuple[dict, str | None]:
     """The old and the new worker, or why not."""
     why = extract(ROOT, TODAY, tmp)
@@ -220,13 +189,10 @@ def _start(tmp: Path, n_batch: int) -> tuple[dict, str | None]:
 
 
 def compare(seconds: float, rounds: int, n_batch: int = 4096,
-            weights: dict[str, dict[str, float]] | None = None, profile_n: int = 4096,
-            profile_rounds: int = 3) -> dict:
+            weights: dict[str, dict[str, float]] | None = None) -> dict:
     """The C backend now and at e32c387, interleaved (module doc). ``seconds``: per
     measurement and round. ``weights``: per case, each phase's share of a run (its time per
-    evaluation is weighted so in the case's ratio; default: equal). Then the stages of a
-    -DPRPS_PROFILE build of each tree side by side (``profile_rounds`` interleaved passes of
-    ``profile_n`` states per phase on one thread, the least of the passes per stage)."""
+    evaluation is weighted so in the case's ratio; default: equal)."""
     out: dict = {"today": TODAY, "rounds": rounds, "batch": n_batch,
                  "states": "cworker.state: the same states in both, per case and phase; the "
                            "deploying phases in the deployment representation now"}
@@ -242,13 +208,9 @@ def compare(seconds: float, rounds: int, n_batch: int = 4096,
             out["phases"] = {k: {"new": v, "old": workers["old"].setup["info"][k]}
                              for k, v in workers["new"].setup["info"].items()}
             rates = _time_rounds(workers, rounds, seconds, n_batch)
-            profiles = _profile_rounds(workers, profile_rounds, profile_n)
         finally:
             for w in workers.values():
                 w.close()
     out["per_phase"] = _per_phase(rates)
     out["per_case"], out["phase_weights"] = _per_case(rates, weights or {}, rounds, n_batch)
-    out["stage_breakdown_us_per_state"] = _stages(profiles)
-    out["stage_breakdown_states"] = (f"{profile_n} per phase, one thread, least of "
-                                     f"{profile_rounds} interleaved passes per stage")
     return out

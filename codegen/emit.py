@@ -418,6 +418,55 @@ def assembly_c(srcs: list[KernelSource]) -> str:
     return "\n".join(lines)
 
 
+def ldl_c(n: int) -> str:
+    """Eq. 3's solve, A u_dot = b, by L D L^T, unrolled for n x n, in C for double and (under
+    ``#ifdef PRPS_VD``) for the vector type, from one loop nest.
+
+    Omega^T [I] Omega + V^T [m] V is symmetric positive definite (masses > 0, inertias positive
+    definite, Omega and V of full rank), for which the factorization without pivoting is backward
+    stable (Golub and Van Loan, Matrix Computations, 4th ed., Secs. 4.1-4.2). Row i of L and D:
+    w_ij = a_ij - sum_k<j w_ik l_jk, l_ij = w_ij / d_j, d_i = a_ii - sum_k<i w_ik l_ik (the lower
+    triangle of A is read); then L y = b, z = y / d, L^T u = z, in place in b. The operations are
+    the same in both types and each lane's are the double's, so every lane's result is the
+    one-state code's bit for bit. ``prps_ldl_solve`` returns 1 on a pivot d_i <= 0 (a singular
+    matrix, b left as it is); ``prps_ldl_solve_v`` sets the failing lanes of ``bad`` and goes on
+    (a NaN pivot goes on in both, so that NaN states give NaN).
+    """
+    def body(T: str, vec: bool) -> list[str]:
+        out = []
+        for i in range(n):
+            for j in range(i):
+                terms = "".join(f" - w{i}_{k} * l{j}_{k}" for k in range(j))
+                out.append(f"    const {T} w{i}_{j} = A[{n * i + j}]{terms};")
+                out.append(f"    const {T} l{i}_{j} = w{i}_{j} * r{j};")
+            terms = "".join(f" - w{i}_{k} * l{i}_{k}" for k in range(i))
+            out.append(f"    const {T} d{i} = A[{n * i + i}]{terms};")
+            if vec:
+                out.append(f"    fail |= (prps_vl)(d{i} <= 0.0);")
+            else:
+                out.append(f"    if (d{i} <= 0.0) return 1;")
+            out.append(f"    const {T} r{i} = 1.0 / d{i};")
+        for i in range(1, n):  # L y = b
+            out.append(f"    b[{i}] = b[{i}]" + "".join(f" - l{i}_{k} * b[{k}]" for k in range(i)) + ";")
+        for i in range(n):
+            out.append(f"    b[{i}] *= r{i};")
+        for i in range(n - 1, 0, -1):  # L^T u = z, column by column as the loops did
+            for k in range(i):
+                out.append(f"    b[{k}] -= l{i}_{k} * b[{i}];")
+        return out
+
+    lines = ["/* Eq. 3's solve A u_dot = b by L D L^T (codegen.emit.ldl_c): b becomes u_dot; 1 on a "
+             "pivot <= 0. */", "int prps_ldl_solve(const double *A, double *b)", "{"]
+    lines += body("double", False) + ["    return 0;", "}", "", "#ifdef PRPS_VD",
+                                       "typedef long prps_vl __attribute__((vector_size(sizeof(PRPS_VD))));",
+                                       "/* The same on PRPS_W states at once: bad's lane l set where "
+                                       "lane l's pivot is <= 0. */",
+                                       "void prps_ldl_solve_v(const PRPS_VD *A, PRPS_VD *b, prps_vl *bad)",
+                                       "{", "    prps_vl fail = {0};"]
+    lines += body("PRPS_VD", True) + ["    *bad = fail;", "}", "#endif", ""]
+    return "\n".join(lines)
+
+
 def emit_layout(d: Derivation, src: KernelSource, digest: str) -> str:
     """The names and packed layout, for the runtime (no SymPy needed to read it)."""
     offsets, off = {}, 0
@@ -522,11 +571,25 @@ def models_files(d: Derivation, src: KernelSource, srcs: list[KernelSource], dig
         sizes.append(f"    {k.name!r}: {{" + ", ".join(f"{n!r}: {o!r}" for n, o in k.offsets().items())
                      + "},")
     py += ["#: kernel -> {output group: (offset, size)}", "OUTPUTS = {"] + sizes + ["}"]
+    py += ["#: the mass kernels' representations and the loads kernels' kinds, by their C codes",
+           f"REPS = {kernels.REPS!r}", f"KINDS = {kernels.KINDS!r}"]
     c = [header("//", digest).rstrip("\n"), "/* Generated model kernels (codegen/kernels.py), C99. */",
          "#include <math.h>", "#ifndef M_PI", "#define M_PI 3.14159265358979323846  /* math.pi */",
          "#endif", ""]
     for k in ks:
         c += ce.function(k) + [""]
+    c += ["/* The kernels of a mode, by its codes (REPS and KINDS, codegen/kernels.py). */",
+          "typedef void (*prps_mass_fn)(const double *, const double *, const double *, "
+          "const double *, double *);",
+          "static const prps_mass_fn prps_mass_by_rep[] = {"
+          + ", ".join(f"prps_mass_{r}" for r in kernels.REPS) + "};",
+          "typedef void (*prps_where_fn)(const double *, const double *, const double *, double *);",
+          "static const prps_where_fn prps_where_by_kind[] = {"
+          + ", ".join(f"prps_where_{k}" for k in kernels.KINDS) + "};",
+          "typedef void (*prps_loads_fn)(const double *, const double *, const double *, "
+          "const double *, const double *, const double *, double *);",
+          "static const prps_loads_fn prps_loads_by_kind[] = {"
+          + ", ".join(f"prps_loads_{k}" for k in kernels.KINDS) + "};", ""]
     return {"models_numpy.py": "\n".join(py) + "\n", "models.c": "\n".join(c) + "\n",
             "params.py": emit_models.params_python(header("#", digest)),
             "params.h": emit_models.params_c(header("//", digest))}
@@ -546,7 +609,8 @@ def emit_all(d: Derivation, out_dir: Path, codegen_dir: Path) -> list[Path]:
         "layout.py": emit_layout(d, src, digest),
         "kinematics_numpy.py": NumPyEmitter().emit(kernels, digest),
         "kinematics.c": CEmitter().emit(kernels, digest),
-        "kane.c": header("//", digest) + assembly_c(list(kernels.values())),
+        "kane.c": (header("//", digest) + assembly_c(list(kernels.values()))
+                   + ldl_c(len(d.u))),
         "charts_numpy.py": charts_numpy(all_charts(d.system), digest),
     }
     files.update(models_files(d, src, list(kernels.values()), digest))

@@ -41,7 +41,8 @@ LOOKUPS = ("rho_pay", "rho_par", "w_pay_0", "w_pay_1", "w_pay_2", "w_par_0", "w_
 LOAD_DIAGNOSTICS = ("tension", "alpha_pay", "q_pay", "alpha_par", "q_par", "wake", "aero_pay",
                     "aero_par", "thrust_0", "thrust_1", "thrust_2", "extraction_0", "extraction_1",
                     "extraction_2")
-KINDS = ("flight", "bagged", "snatch")
+KINDS = ("flight", "bagged", "snatch")  # the loads kernels, in the C dispatch order
+REPS = ("flight", "deploy", "given")  # the mass kernels, in the C dispatch order
 V_STRIP = 1.0  # prps.mechanics.deployment.V_STRIP
 
 
@@ -153,7 +154,26 @@ def mass_kernel(rep: str, q_names, u_names) -> Kernel:
     args = (("x", tuple(X.values())), ("rho", (rho, rho_h, rho_hh)), ("size", (S, S_t, S_tt)),
             ("P", param_symbols()))
     return Kernel(f"mass_{rep}", f"masses and inertias with their rates, {rep} representation",
-                  args, tuple((k, (sp.sympify(outputs[k]),)) for k in MASS_OUTPUTS))
+                  args, tuple((k, (sp.sympify(outputs[k]),)) for k in MASS_OUTPUTS)
+                  + eq3_masses(outputs))
+
+
+def eq3_masses(o: dict[str, sp.Expr]) -> tuple[tuple[str, tuple[sp.Expr, ...]], ...]:
+    """The mass kernels' outputs in the arrays Eq. 3's kernels read: ``kp``, the kinematics'
+    parameters (r(J1/O1), then KIN_PARAMS); ``inertia`` and ``inertia_rate`` (3 x 3 row-major per
+    body about its CG in its frame: the payload's given, the riser's Eq. 30, the parachute's
+    Eqs. 31-32), ``mass`` and ``mass_rate`` per body (the payload's constant)."""
+    zero = sp.Integer(0)
+    inertia, rate = [zero] * 27, [zero] * 27
+    inertia[0:9] = list(P("I1"))
+    inertia[13] = inertia[17] = o["I2"]  # Eq. 30
+    rate[13] = rate[17] = o["I2_rate"]
+    for k, name in ((18, "Ixx3"), (22, "Iyy3"), (26, "Izz3")):  # Eqs. 31-32
+        inertia[k], rate[k] = o[name], o[name + "_rate"]
+    groups = {"kp": list(P("rJ1")) + [o[k] for k in KIN_PARAMS], "inertia": inertia,
+              "inertia_rate": rate, "mass": [P("m1"), o["m2"], o["m3"]],
+              "mass_rate": [zero, zero, o["m3_rate"]]}
+    return tuple((k, tuple(sp.sympify(e) for e in v)) for k, v in groups.items())
 
 
 # ----- loads ---------------------------------------------------------------------------------------
@@ -395,7 +415,7 @@ def size_kernel() -> Kernel:
 def all_kernels(layout_offsets, q_names, u_names) -> list[Kernel]:
     """Every model kernel, in emission order."""
     out = [size_kernel()]
-    out += [mass_kernel(rep, q_names, u_names) for rep in ("flight", "deploy", "given")]
+    out += [mass_kernel(rep, q_names, u_names) for rep in REPS]
     out += [where_kernel(k, layout_offsets) for k in KINDS]
     out += [loads_kernel(k, layout_offsets, q_names, u_names) for k in KINDS]
     out += [bracket_kernel(), parachute_mass_jet(), aero_body_kernel(), wake_kernel()]

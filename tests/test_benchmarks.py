@@ -13,7 +13,7 @@ from conftest import ROOT
 SECTIONS = ("single_state_evals_per_s", "numpy_batch_4096_vs_pydy", "c_vs_today",
             "batched_state_evals_per_s", "end_to_end", "many_trajectories_one_batch",
             "dispersion_study", "flops_per_evaluation", "breakdown_numpy",
-            "breakdown_c_per_state", "targets")
+            "targets")
 MODES = ("validation_ibrahim_engdahl/flight", "end_to_end/bagged", "end_to_end/snatch",
          "end_to_end/inflating", "end_to_end/open")
 
@@ -54,7 +54,3 @@ def test_benchmark_smoke_run_reports_every_section(tmp_path):
     assert mt["nominal_end_vs_simulate_max_rel_diff"] < 1e-9
     for kind in ("flight", "bagged", "snatch"):
         assert res["flops_per_evaluation"][f"total_{kind}"] > 0
-    if "_" not in res["breakdown_c_per_state"]:  # a C compiler and the PRPS_PROFILE build
-        assert set(res["breakdown_c_per_state"]) == {f"{m}_us" for m in MODES}
-        for phase in res["breakdown_c_per_state"].values():  # every stage timed, the sum positive
-            assert phase["total"] > 0 and all(v >= 0 for v in phase.values())

@@ -246,20 +246,12 @@ def test_shapes_and_inputs():
     np.testing.assert_allclose(fast(9.0, xs[0] + 0j).real, out[0], rtol=1e-9, atol=1e-9)  # NumPy
 
 
-@pytest.fixture(params=["extension", "ctypes"])
-def bridge(request):
-    """Both ways into the C code: the extension type, and ctypes (no Python headers)."""
-    if request.param == "extension" and fastrhs._python_includes() is None:
-        pytest.skip("no Python headers: the extension cannot be built")
-    return request.param
-
-
-def test_both_bridges_agree(bridge):
-    """The extension and the ctypes library run the same C: identical results, shapes, errors."""
+def test_compiled_callable():
+    """The compiled callable of a mode: its results, shapes, threads and errors."""
     model = _model(END_TO_END, {})
     mode = PHASES[4][1]
-    fast = fastrhs.FastRhs(model, threads=2, bridge=bridge).bound(mode)
-    assert (type(fast).__name__ == "Rhs") == (bridge == "extension")
+    fast = fastrhs.FastRhs(model, threads=2).bound(mode)
+    assert type(fast).__name__ == "Rhs"
     xs = random_states(model, 700, 17)
     ref = np.array([model._rhs_numpy(9.0, x, mode) for x in xs[:20]])
     assert group_error(fast(9.0, xs[:20]), ref) < tolerance(model, 9.0, xs[:20], mode)
@@ -282,7 +274,7 @@ def test_model_rhs_is_the_compiled_call():
     model = prps.Model(prps.load_case(END_TO_END), backend="c")
     mode = PHASES[4][1]
     assert model.rhs_in(mode) is model._fast.bound(mode)
-    assert type(model.rhs_in(mode)).__name__ in ("Rhs", "_CtypesRhs")
+    assert type(model.rhs_in(mode)).__name__ == "Rhs"
     x = random_states(model, 1, 23)[0]
     assert group_error(model.rhs(9.0, x, mode), model._rhs_numpy(9.0, x, mode)) < tolerance(
         model, 9.0, x, mode)
@@ -363,7 +355,6 @@ def test_compile_error_is_verbatim():
 
 
 def test_no_compiler(monkeypatch):
-    monkeypatch.setattr(fastrhs, "_lib", None)
     monkeypatch.setattr(fastrhs, "_ext", None)
     monkeypatch.setattr(kinematics, "_compiler", lambda: None)
     model = _model(VALIDATION, {})

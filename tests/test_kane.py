@@ -249,3 +249,77 @@ def test_generated_assembly_equals_the_dense_products():
         b_ref = k.Omega.T @ moment + k.V.T @ force
         assert np.max(np.abs(A.reshape(12, 12) - A_ref)) <= 1e-12 * np.max(np.abs(A_ref))
         assert np.max(np.abs(b - b_ref)) <= 1e-12 * np.max(np.abs(b_ref))
+
+
+# ----- the generated L D L^T solve of Eq. 3 (prps_generated/kane.c, codegen.emit.ldl_c) ----------
+def _ldl_c():
+    """kane.c's prps_ldl_solve and its vector twin on 2 lanes, behind one C entry point."""
+    import ctypes
+    from importlib import resources
+
+    gen = resources.files("prps_generated")
+    src = ("#define PRPS_W 2\ntypedef double prps_vd __attribute__((vector_size(16)));\n"
+           "#define PRPS_VD prps_vd\n" + gen.joinpath("kinematics.c").read_text() + "\n"
+           + gen.joinpath("kane.c").read_text() + """
+/* two systems (A 2 x 144, b 2 x 12): by the scalar solve into xs, by the vector one into xv */
+void ldl_eval(const double *A, const double *b, double *xs, double *xv, int *status)
+{
+    PRPS_VD Av[144], bv[12];
+    prps_vl bad;
+    for (int l = 0; l < 2; ++l) {
+        for (int i = 0; i < 12; ++i) xs[12 * l + i] = b[12 * l + i], bv[i][l] = b[12 * l + i];
+        for (int i = 0; i < 144; ++i) Av[i][l] = A[144 * l + i];
+        status[l] = prps_ldl_solve(A + 144 * l, xs + 12 * l);
+    }
+    prps_ldl_solve_v(Av, bv, &bad);
+    for (int l = 0; l < 2; ++l) {
+        status[2 + l] = bad[l] != 0;
+        for (int i = 0; i < 12; ++i) xv[12 * l + i] = bv[i][l];
+    }
+}
+""")
+    path = kinematics.compile_cached(src, "test_ldl", ["-O2", "-fPIC", "-shared", "-std=gnu99"])
+    if path is None:
+        pytest.skip("no C compiler")
+    f = ctypes.CDLL(str(path)).ldl_eval
+    f.argtypes = [ctypes.c_void_p] * 5
+    f.restype = None
+
+    def solve(A, b):
+        A, b = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(b, dtype=float)
+        xs, xv, st = np.empty((2, 12)), np.empty((2, 12)), np.empty(4, dtype=np.intc)
+        f(A.ctypes.data, b.ctypes.data, xs.ctypes.data, xv.ctypes.data, st.ctypes.data)
+        return xs, xv, st
+
+    return solve
+
+
+def test_ldl_solve_matches_numpy():
+    """The generated L D L^T solve of a symmetric positive definite 12 x 12 system equals LAPACK's
+    (numpy.linalg.solve) to its forward-error bound, 50 n eps cond(A) (Golub and Van Loan,
+    Matrix Computations, 4th ed., Sec. 4.2: backward stable without pivoting), over matrices
+    with condition numbers up to 1e8; the vector twin equals the scalar solve bit for bit; a
+    singular (positive semi-definite) matrix is reported, by both, and only in its lane."""
+    solve = _ldl_c()
+    rng = np.random.default_rng(5)
+    eps = np.finfo(float).eps
+    for k in range(60):
+        A, b = np.empty((2, 12, 12)), rng.normal(0, 1e3, (2, 12))
+        for lane in range(2):
+            Q = np.linalg.qr(rng.normal(size=(12, 12)))[0]
+            A[lane] = Q @ np.diag(np.logspace(0, rng.uniform(0, 8), 12) * rng.uniform(1, 1e5)) @ Q.T
+            A[lane] = (A[lane] + A[lane].T) / 2
+        xs, xv, st = solve(A.reshape(2, 144), b)
+        assert not st.any()
+        np.testing.assert_array_equal(xs, xv)
+        for lane in range(2):
+            ref = np.linalg.solve(A[lane], b[lane])
+            bound = 50 * 12 * eps * np.linalg.cond(A[lane])
+            assert np.max(np.abs(xs[lane] - ref)) <= bound * np.max(np.abs(ref)), (k, lane)
+    A[0] = np.diag([1.0] * 5 + [0.0] + [1.0] * 6)  # singular: pivot 5 is exactly 0
+    xs, xv, st = solve(A.reshape(2, 144), b)
+    assert st.tolist() == [1, 0, 1, 0]
+    np.testing.assert_array_equal(xs[1], xv[1])
+    A[0] = np.diag([1.0] * 5 + [np.nan] + [1.0] * 6)  # a NaN pivot goes on: NaN out, not singular
+    xs, xv, st = solve(A.reshape(2, 144), b)
+    assert st.tolist() == [0, 0, 0, 0] and np.isnan(xs[0]).any() and np.isnan(xv[0]).any()

@@ -1,74 +1,58 @@
-/* The CPython extension face of prps_rhs.c: a callable type, so that one right-hand-side
-   evaluation from Python costs one C call (about 0.1 us) instead of a ctypes call (about 2 us).
+/* The CPython face of prps_rhs.c (compiled after it, in one translation unit, by
+   prps/mechanics/fastrhs.py): one right-hand-side evaluation from Python is one C call.
 
-   Compiled by prps/fastrhs.py after prps_rhs.c in one translation unit, which it opens with
-   Python.h and NumPy's arrayobject.h (defining PRPS_PYTHON). Without the Python headers the
-   bridge loads prps_rhs.c alone through ctypes.
+   Rhs(P, F, atm, wind, threads, fallback, failed, kind, rep, chart, t_stretch): a model's packed
+   arrays (prps.mechanics.parameters, kept alive by the object) in one mode (fastrhs.mode_args).
+   Rhs(t, x) -> dx, a new array shaped like x (..., 24); an x that is not a C-contiguous float64
+   array goes to fallback(t, x); failed(status) gets the per-state codes when a state is singular
+   (it may raise). ``threads`` share a large batch; the GIL is released during the call.
 
-   Rhs(P, F, atm, wind, threads, fallback, failed, kind, rep, chart, t_stretch)
-       P, F, atm, wind : the packed arrays of prps.parameters (kept alive by the object).
-       threads  : threads that share a large batch (attribute, settable).
-       fallback : fallback(t, x) is returned for an x that is not a C-contiguous float64 array of
-                  shape (..., 24) (lists, other dtypes, views); it converts and calls back.
-       failed   : failed(status) is called with the per-state codes when a state is singular;
-                  it may raise (the call then raises) or return (the NaN rows are returned).
-       kind, rep, chart, t_stretch : the mode (prps.fastrhs.mode_args): which loads and mass
-                  kernels, which chart combination, when the lines stretched.
-   Rhs(t, x) -> dx, a new array shaped like x. The GIL is released for batches of 64 or more.
-
-   lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes
-       (prps_rhs_lanes), lane i in the context and mode of the Rhs rhs[i] (a list): m[i] (int64)
-       RK4 steps from (t, x, k) (n,), (n, 24), step s by h[s] to t1[s] (steps, n), into x1[s],
-       k1[s] (steps, n, 24), dg[s] (steps, n, 8), pre[s], post[s] (steps, n) int32; or, with
-       m, t, h, k, pre None, k1 = f(t1, x1) alone. All C-contiguous, written in place.
+   lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the list of
+   Rhs rhs (fastrhs.lanes documents the arrays).
 */
 #include <structmember.h>
 
 typedef struct {
     PyObject_HEAD
-    prps_ctx *ctx;
-    PyObject *arrays; /* tuple: P, F, atm, wind (their buffers are ctx's pointers) */
-    PyObject *fallback;
-    PyObject *failed;
+    prps_ctx ctx;
+    PyObject *arrays; /* tuple: P, F, atm, wind (ctx points into them) */
+    PyObject *fallback, *failed;
     int threads;
-    int kind, rep, chart;
-    double t_stretch;
 } RhsObject;
 
-static const double *buffer_of(PyObject *a, int typenum, const char *what)
+/* a's data if it is a C-contiguous array of typenum with n elements (n < 0: any), else NULL
+   and a TypeError naming it */
+static void *data_of(PyObject *a, int typenum, npy_intp n, int write, const char *what)
 {
-    if (!PyArray_Check(a) || PyArray_TYPE((PyArrayObject *)a) != typenum ||
-        !PyArray_ISCARRAY_RO((PyArrayObject *)a)) {
-        PyErr_Format(PyExc_TypeError, "Rhs: %s must be a C-contiguous array of the packed type",
-                     what);
+    PyArrayObject *x = (PyArrayObject *)a;
+    if (!PyArray_Check(a) || PyArray_TYPE(x) != typenum || !PyArray_ISCARRAY_RO(x) ||
+        (n >= 0 && PyArray_SIZE(x) != n) || (write && !PyArray_ISWRITEABLE(x))) {
+        PyErr_Format(PyExc_TypeError, "prps_rhs: %s must be a C-contiguous %s array of %ld "
+                     "elements", what, typenum == NPY_DOUBLE ? "float64" : "integer", (long)n);
         return NULL;
     }
-    return (const double *)PyArray_DATA((PyArrayObject *)a);
+    return PyArray_DATA(x);
 }
 
 static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
 {
     PyObject *P, *F, *atm, *wind, *fallback, *failed;
-    int threads, kind, rep, chart;
-    double t_stretch;
+    prps_ctx c;
+    int threads;
     if (kw && PyDict_Size(kw)) {
         PyErr_SetString(PyExc_TypeError, "Rhs takes positional arguments only");
         return -1;
     }
     if (!PyArg_ParseTuple(args, "OOOOiOOiiid:Rhs", &P, &F, &atm, &wind, &threads, &fallback,
-                          &failed, &kind, &rep, &chart, &t_stretch))
+                          &failed, &c.kind, &c.rep, &c.chart, &c.t_stretch))
         return -1;
-    const double *p = buffer_of(P, NPY_DOUBLE, "P"), *a = buffer_of(atm, NPY_DOUBLE, "atm"),
-                 *w = buffer_of(wind, NPY_DOUBLE, "wind");
-    const long *f = (const long *)buffer_of(F, NPY_LONG, "F");
-    if (!p || !a || !w || !f) return -1;
-    if (PyArray_SIZE((PyArrayObject *)P) != PRPS_N_PARAMS ||
-        PyArray_SIZE((PyArrayObject *)F) != PRPS_N_FLAGS) {
-        PyErr_SetString(PyExc_ValueError, "Rhs: P or F has the wrong length (stale library?)");
+    if (!(c.P = data_of(P, NPY_DOUBLE, PRPS_N_PARAMS, 0, "P")) ||
+        !(c.F = data_of(F, NPY_LONG, PRPS_N_FLAGS, 0, "F")) ||
+        !(c.atm = data_of(atm, NPY_DOUBLE, -1, 0, "atm")) ||
+        !(c.wind = data_of(wind, NPY_DOUBLE, -1, 0, "wind")))
         return -1;
-    }
-    if (chart < 0 || chart >= PRPS_N_CHART_COMBINATIONS || kind < 0 || kind > 2 || rep < 0 ||
-        rep > 2) {
+    if (c.chart < 0 || c.chart >= PRPS_N_CHART_COMBINATIONS || c.kind < 0 || c.kind > 2 ||
+        c.rep < 0 || c.rep > 2) {
         PyErr_SetString(PyExc_ValueError, "Rhs: no such mode");
         return -1;
     }
@@ -76,17 +60,8 @@ static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
         PyErr_SetString(PyExc_TypeError, "Rhs: fallback and failed must be callable");
         return -1;
     }
-    prps_ctx *c = prps_rhs_new(p, f, a, w);
-    if (!c) {
-        PyErr_NoMemory();
-        return -1;
-    }
     PyObject *arrays = PyTuple_Pack(4, P, F, atm, wind);
-    if (!arrays) {
-        prps_rhs_free(c);
-        return -1;
-    }
-    if (self->ctx) prps_rhs_free(self->ctx);
+    if (!arrays) return -1;
     Py_XSETREF(self->arrays, arrays);
     Py_INCREF(fallback);
     Py_XSETREF(self->fallback, fallback);
@@ -94,7 +69,6 @@ static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
     Py_XSETREF(self->failed, failed);
     self->ctx = c;
     self->threads = threads;
-    self->kind = kind, self->rep = rep, self->chart = chart, self->t_stretch = t_stretch;
     return 0;
 }
 
@@ -118,17 +92,13 @@ static void Rhs_dealloc(RhsObject *self)
     PyObject_GC_UnTrack(self);
     Rhs_clear(self);
     Py_CLEAR(self->arrays);
-    if (self->ctx) prps_rhs_free(self->ctx);
-    self->ctx = NULL;
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
-
-#define PRPS_GIL_BATCH 64 /* states from which the GIL is released */
 
 static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
 {
     PyObject *tobj, *xobj;
-    if (!self->ctx || !self->fallback || !self->failed) {
+    if (!self->arrays || !self->fallback || !self->failed) {
         PyErr_SetString(PyExc_RuntimeError, "Rhs: not initialised");
         return NULL;
     }
@@ -144,47 +114,30 @@ static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
     double t = PyFloat_AsDouble(tobj);
     if (t == -1.0 && PyErr_Occurred()) return NULL;
     npy_intp n = PyArray_SIZE(x) / NX;
-    PyArrayObject *out =
-        (PyArrayObject *)PyArray_SimpleNew(PyArray_NDIM(x), PyArray_DIMS(x), NPY_DOUBLE);
-    if (!out) return NULL;
-    if (n == 0) return (PyObject *)out;
-    int one, *status = n == 1 ? &one : (int *)malloc(sizeof(int) * (size_t)n);
-    if (!status) {
-        Py_DECREF(out);
-        return PyErr_NoMemory();
+    PyObject *out = PyArray_SimpleNew(PyArray_NDIM(x), PyArray_DIMS(x), NPY_DOUBLE);
+    int one, *status = n > 1 ? (int *)PyMem_Malloc(sizeof(int) * (size_t)n) : &one;
+    if (!out || !status) {
+        if (status && status != &one) PyMem_Free(status);
+        Py_XDECREF(out);
+        return out ? PyErr_NoMemory() : NULL;
     }
-    const double *xd = (const double *)PyArray_DATA(x);
-    double *dx = (double *)PyArray_DATA(out);
-    long bad;
-    if (n >= PRPS_GIL_BATCH) {
-        Py_BEGIN_ALLOW_THREADS
-        bad = prps_rhs_eval(self->ctx, self->kind, self->rep, self->chart, self->t_stretch,
-                            (long)n, t, xd, dx, status, self->threads);
-        Py_END_ALLOW_THREADS
-    } else { /* too small for threads anyway (prps_rhs_eval's PRPS_MIN_CHUNK) */
-        bad = prps_rhs_eval(self->ctx, self->kind, self->rep, self->chart, self->t_stretch,
-                            (long)n, t, xd, dx, status, self->threads);
-    }
-    if (bad) {
+    PyThreadState *ts = n >= 64 ? PyEval_SaveThread() : NULL; /* the GIL, for batches */
+    long bad = n ? prps_rhs_eval(&self->ctx, (long)n, t, PyArray_DATA(x),
+                                 PyArray_DATA((PyArrayObject *)out), status, self->threads) : 0;
+    if (ts) PyEval_RestoreThread(ts);
+    if (bad) { /* failed(status), which may raise */
         npy_intp dims[1] = {n};
-        PyArrayObject *st = (PyArrayObject *)PyArray_SimpleNew(1, dims, NPY_INT);
-        PyObject *r = NULL;
+        PyObject *st = PyArray_SimpleNew(1, dims, NPY_INT), *ok = NULL;
         if (st) {
-            int *sd = (int *)PyArray_DATA(st);
-            for (npy_intp i = 0; i < n; ++i) sd[i] = status[i];
-            r = PyObject_CallOneArg(self->failed, (PyObject *)st);
+            memcpy(PyArray_DATA((PyArrayObject *)st), status, sizeof(int) * (size_t)n);
+            ok = PyObject_CallOneArg(self->failed, st);
             Py_DECREF(st);
         }
-        if (status != &one) free(status);
-        if (!r) {
-            Py_DECREF(out);
-            return NULL;
-        }
-        Py_DECREF(r);
-        return (PyObject *)out;
+        if (!ok) Py_CLEAR(out);
+        Py_XDECREF(ok);
     }
-    if (status != &one) free(status);
-    return (PyObject *)out;
+    if (status != &one) PyMem_Free(status);
+    return out;
 }
 
 static PyMemberDef Rhs_members[] = {
@@ -212,81 +165,69 @@ static PyObject *mod_abi(PyObject *self, PyObject *unused)
     return Py_BuildValue("sii", PRPS_TABLE_SHA256, PRPS_N_PARAMS, PRPS_N_FLAGS);
 }
 
-static int lane_array(PyObject *a, int typenum, npy_intp n, npy_intp cols, int write)
-{
-    PyArrayObject *x = (PyArrayObject *)a;
-    if (!PyArray_CheckExact(a) || PyArray_TYPE(x) != typenum || !PyArray_ISCARRAY(x) ||
-        PyArray_SIZE(x) != n * cols || (write && !PyArray_ISWRITEABLE(x))) {
-        PyErr_Format(PyExc_TypeError, "lanes: an array is not C-contiguous of %ld x %ld",
-                     (long)n, (long)cols);
-        return 0;
-    }
-    return 1;
-}
-
-#define LANE_DATA(a) ((a) == Py_None ? NULL : (double *)PyArray_DATA((PyArrayObject *)(a)))
-
 /* lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the Rhs list
    rhs; m, t, h, k, pre None: evaluate only (k1 = f(t1, x1)); dg None: no diagnostics. */
 static PyObject *mod_lanes(PyObject *self, PyObject *args)
 {
-    PyObject *list, *m, *t, *h, *t1, *x, *k, *x1, *k1, *dg, *pre, *post;
+    PyObject *list, *a[11]; /* m, t, h, t1, x, k, x1, k1, dg, pre, post */
     int threads;
-    if (!PyArg_ParseTuple(args, "O!OOOOOOOOOOOi:lanes", &PyList_Type, &list, &m, &t, &h, &t1, &x,
-                          &k, &x1, &k1, &dg, &pre, &post, &threads))
+    if (!PyArg_ParseTuple(args, "O!OOOOOOOOOOOi:lanes", &PyList_Type, &list, a, a + 1, a + 2,
+                          a + 3, a + 4, a + 5, a + 6, a + 7, a + 8, a + 9, a + 10, &threads))
         return NULL;
     npy_intp n = PyList_GET_SIZE(list), ns = 1;
-    int step = h != Py_None;
-    if (step && (!PyArray_CheckExact(h) || PyArray_NDIM((PyArrayObject *)h) != 2)) {
-        PyErr_SetString(PyExc_TypeError, "lanes: h must be an array of (steps, lanes)");
-        return NULL;
-    }
-    if (step) ns = PyArray_DIM((PyArrayObject *)h, 0);
-    npy_intp sn = ns * n; /* the rows of (steps, n, ...) */
-    if (!lane_array(t1, NPY_DOUBLE, sn, 1, 0) || !lane_array(k1, NPY_DOUBLE, sn, NX, 1) ||
-        !lane_array(post, NPY_INT, sn, 1, 1) || !lane_array(x1, NPY_DOUBLE, sn, NX, step) ||
-        (dg != Py_None && !lane_array(dg, NPY_DOUBLE, sn, PRPS_NDIAG, 1)) ||
-        (step && (!lane_array(t, NPY_DOUBLE, n, 1, 0) || !lane_array(h, NPY_DOUBLE, sn, 1, 0) ||
-                  !lane_array(x, NPY_DOUBLE, n, NX, 0) || !lane_array(k, NPY_DOUBLE, n, NX, 0) ||
-                  !lane_array(pre, NPY_INT, sn, 1, 1) || !lane_array(m, NPY_LONG, n, 1, 0) ||
-                  dg == Py_None)))
-        return NULL;
-    if (step)
-        for (npy_intp i = 0; i < n; ++i) {
-            long mi = ((const long *)PyArray_DATA((PyArrayObject *)m))[i];
-            if (mi < 0 || mi > ns) {
-                PyErr_Format(PyExc_ValueError, "lanes: m[%ld] = %ld is not in 0..%ld", (long)i, mi,
-                             (long)ns);
-                return NULL;
-            }
+    int step = a[2] != Py_None;
+    if (step) {
+        if (!PyArray_Check(a[2]) || PyArray_NDIM((PyArrayObject *)a[2]) != 2) {
+            PyErr_SetString(PyExc_TypeError, "lanes: h must be an array of (steps, lanes)");
+            return NULL;
         }
-    const prps_ctx **c = (const prps_ctx **)malloc(sizeof(prps_ctx *) * (size_t)(n + 1));
-    prps_mode *md = (prps_mode *)malloc(sizeof(prps_mode) * (size_t)(n + 1));
-    if (!c || !md) {
-        free(c), free(md);
-        return PyErr_NoMemory();
+        ns = PyArray_DIM((PyArrayObject *)a[2], 0);
     }
+    /* per argument: type, elements, written, needed (0: may be None, 1: with h, 2: always) */
+    static const char *names[11] = {"m", "t", "h", "t1", "x", "k", "x1", "k1", "dg", "pre", "post"};
+    const int type[11] = {NPY_LONG, NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE,
+                          NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE, NPY_INT, NPY_INT};
+    const npy_intp size[11] = {n, n, ns * n, ns * n, n * NX, n * NX, ns * n * NX, ns * n * NX,
+                               ns * n * NDIAG, ns * n, ns * n};
+    const int write[11] = {0, 0, 0, 0, 0, 0, step, 1, 1, 1, 1}, need[11] = {1, 1, 1, 2, 1, 1, 2, 2, 0, 1, 2};
+    void *d[11];
+    for (int i = 0; i < 11; ++i) {
+        d[i] = NULL;
+        if (a[i] == Py_None && (need[i] == 0 || (need[i] == 1 && !step))) continue;
+        if (!step && need[i] == 1) {
+            PyErr_Format(PyExc_TypeError, "lanes: %s must be None without h", names[i]);
+            return NULL;
+        }
+        if (!(d[i] = data_of(a[i], type[i], size[i], write[i], names[i]))) return NULL;
+    }
+    if (step && !d[8]) {
+        PyErr_SetString(PyExc_TypeError, "lanes: steps need dg");
+        return NULL;
+    }
+    for (npy_intp i = 0; step && i < n; ++i) {
+        long mi = ((const long *)d[0])[i];
+        if (mi < 0 || mi > ns) {
+            PyErr_Format(PyExc_ValueError, "lanes: m[%ld] = %ld is not in 0..%ld", (long)i, mi,
+                         (long)ns);
+            return NULL;
+        }
+    }
+    const prps_ctx **c = (const prps_ctx **)PyMem_Malloc(sizeof(prps_ctx *) * (size_t)(n + 1));
+    if (!c) return PyErr_NoMemory();
     for (npy_intp i = 0; i < n; ++i) {
         PyObject *r = PyList_GET_ITEM(list, i);
-        if (Py_TYPE(r) != &RhsType || !((RhsObject *)r)->ctx) {
-            free(c), free(md);
+        if (Py_TYPE(r) != &RhsType || !((RhsObject *)r)->arrays) {
+            PyMem_Free(c);
             PyErr_SetString(PyExc_TypeError, "lanes: rhs must be a list of initialised Rhs");
             return NULL;
         }
-        RhsObject *o = (RhsObject *)r;
-        c[i] = o->ctx;
-        md[i] = (prps_mode){o->kind, o->rep, o->chart, o->t_stretch};
+        c[i] = &((RhsObject *)r)->ctx;
     }
     Py_BEGIN_ALLOW_THREADS
-    prps_rhs_lanes(c, md, (long)n, (long)ns,
-                   step ? (const long *)PyArray_DATA((PyArrayObject *)m) : NULL,
-                   step ? LANE_DATA(t) : NULL, step ? LANE_DATA(h) : NULL,
-                   LANE_DATA(t1), step ? LANE_DATA(x) : NULL, step ? LANE_DATA(k) : NULL,
-                   LANE_DATA(x1), LANE_DATA(k1), LANE_DATA(dg),
-                   step ? (int *)PyArray_DATA((PyArrayObject *)pre) : NULL,
-                   (int *)PyArray_DATA((PyArrayObject *)post), threads);
+    prps_rhs_lanes(c, (long)n, (long)ns, d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8],
+                   d[9], d[10], threads);
     Py_END_ALLOW_THREADS
-    free(c), free(md);
+    PyMem_Free(c);
     Py_RETURN_NONE;
 }
 
@@ -297,8 +238,8 @@ static PyMethodDef mod_methods[] = {
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef prps_module = {PyModuleDef_HEAD_INIT, "_prps_rhs",
-                                         "prps's right-hand side in C (see prps.fastrhs)", -1,
-                                         mod_methods};
+                                         "prps's right-hand side in C (see prps.mechanics.fastrhs)",
+                                         -1, mod_methods};
 
 PyMODINIT_FUNC PyInit__prps_rhs(void)
 {

@@ -1,23 +1,24 @@
 """The C backend: the whole right-hand side ``dx/dt = f(t, x; mode)`` in C, one state or a batch
-in one call.
+in one call, and a study's RK4 steps of many lanes in one call.
 
 The C source is generated but for a small driver: ``prps_generated`` holds the parameter table
-(``params.h``), the kinematics (``kinematics.c``), Eq. 3's products (``kane.c``) and every force
-and mass model (``models.c``); ``csrc/prps_rhs.c`` looks up the atmosphere and the wind, runs
-the phase logic, solves Eq. 3 by L D L^T and runs vector lanes and threads. The model's numbers
-are packed once by :mod:`prps.mechanics.parameters` into the generated table, whose hash the compiled
-library reports and this module checks.
+(``params.h``), the kinematics (``kinematics.c``), Eq. 3's products and L D L^T solve
+(``kane.c``) and every force and mass model (``models.c``); ``csrc/prps_rhs.c`` looks up the
+atmosphere and the wind, calls the kernels in order and runs vector lanes, RK4 steps and threads;
+``csrc/prps_rhs_module.c`` is its CPython extension type (a call costs ~0.1 us). The model's
+numbers are packed once by :mod:`prps.mechanics.parameters` into the generated table, whose hash
+the compiled module reports and this module checks.
 
-The library is compiled on first use into the kinematics cache (``$PRPS_CACHE_DIR``, default
-``~/.cache/prps``), keyed by the hash of its source: :func:`build_library` returns None when there
-is no C compiler and raises :class:`prps.mechanics.kinematics.CompileError` with the compiler's output when
-compilation fails. With Python's headers it is a CPython extension type (a call costs ~0.1 us);
-without, the same code through ctypes (~2 us).
+The extension is compiled on first use into the kinematics cache (``$PRPS_CACHE_DIR``, default
+``~/.cache/prps``), keyed by the hash of its source. It needs a C compiler (GCC or Clang: the
+lanes are their vector extension) and Python's and NumPy's headers; without them
+:class:`NoCompilerError` is raised (:func:`fast_rhs` gives None, and ``Model`` runs on NumPy).
+A compilation that fails raises :class:`prps.mechanics.kinematics.CompileError` with the
+compiler's output.
 """
 
 from __future__ import annotations
 
-import ctypes
 import importlib.machinery
 import importlib.util
 import os
@@ -32,10 +33,11 @@ import numpy as np
 from prps.mechanics import kinematics, parameters
 from prps.mechanics.kinematics import CompileError
 from prps_generated import layout
+from prps_generated import models_numpy as _K
 from prps_generated import params as table
 
-__all__ = ["FastRhs", "NoCompilerError", "bind", "build_library", "fast_rhs", "source",
-           "CompileError", "mode_args", "lanes", "DIAGNOSTICS", "singular_text"]
+__all__ = ["FastRhs", "NoCompilerError", "build_library", "fast_rhs", "source", "CompileError",
+           "mode_args", "lanes", "DIAGNOSTICS", "singular_text"]
 
 N_X = 2 * len(layout.Q_NAMES)
 _F8 = np.dtype(float)
@@ -47,8 +49,8 @@ _OFFSET_MACROS = {"C_NB": "C_NB", "points": "POINTS", "omega": "OMEGA", "Omega":
 _FLAGS = ["-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-D_POSIX_C_SOURCE=200809L",
           "-pthread"]
 _STATUS_TEXT = {1: "singular generalized mass matrix (Eq. 3)"}
-_KINDS = {"flight": 0, "bagged": 1, "snatch": 2}
-_REPS = {"flight": 0, "deploy": 1, "given": 2}
+_KINDS = {k: i for i, k in enumerate(_K.KINDS)}  # the C codes of the generated dispatch tables
+_REPS = {r: i for i, r in enumerate(_K.REPS)}
 
 
 class NoCompilerError(RuntimeError):
@@ -56,14 +58,15 @@ class NoCompilerError(RuntimeError):
 
 
 def source() -> str:
-    """The C translation unit: vector type, kernel output offsets, the generated files, the
-    driver."""
-    prelude = ["/* prps.mechanics.fastrhs: the vector type of the batch path (GCC and Clang), PRPS_W states",
-               "   per vector; -DPRPS_W=1 turns it off */", "#ifndef PRPS_W",
-               f"#define PRPS_W {VECTOR_WIDTH}", "#endif", "#if PRPS_W > 1 && defined(__GNUC__)",
+    """The driver's translation unit (without the extension module): the vector type, the
+    state's and the kernel output's layout, the generated files, ``prps_rhs.c``."""
+    prelude = ["/* prps.mechanics.fastrhs: the vector type of the lanes (GCC and Clang), PRPS_W states "
+               "per vector */", f"#define PRPS_W {VECTOR_WIDTH}",
                "typedef double prps_vd __attribute__((vector_size(8 * PRPS_W)));",
-               "#define PRPS_VD prps_vd", "#endif",
-               "/* prps.mechanics.fastrhs: offsets of the generated kernel's packed output (layout.py) */"]
+               "#define PRPS_VD prps_vd",
+               "/* prps.mechanics.fastrhs: the state's and the kinematics output's layout (layout.py) */",
+               f"#define PRPS_NQ {len(layout.Q_NAMES)}",
+               f"#define PRPS_X_X0 {layout.Q_NAMES.index('x0')}"]
     for name, macro in _OFFSET_MACROS.items():
         prelude.append(f"#define PRPS_OFF_{macro} {layout.OUTPUT_LAYOUT[name][0]}")
     gen = resources.files("prps_generated")
@@ -72,16 +75,6 @@ def source() -> str:
     return "\n".join(prelude) + "\n" + "\n".join(parts) + "\n#line 1 \"prps_rhs.c\"\n" + rhs
 
 
-def build_library(src: str | None = None) -> Path | None:
-    """Compile the C right-hand side into the cache (once) and return the library's path.
-
-    Returns None when there is no C compiler; raises :class:`CompileError` (the compiler's
-    output, verbatim) when compilation fails.
-    """
-    return kinematics.compile_cached(source() if src is None else src, "prps_rhs", _FLAGS)
-
-
-_lib: ctypes.CDLL | None = None
 _ext = None  # the compiled extension module, once loaded
 
 
@@ -109,16 +102,24 @@ def _abi() -> tuple[str, int, int]:
     return (table.TABLE_SHA256, table.N_PARAMS, len(table.FLAGS))
 
 
+def build_library(src: str | None = None) -> Path | None:
+    """Compile the extension (the driver ``src``, default :func:`source`, and the module) into
+    the cache, once, and return its path: None when there is no C compiler; NoCompilerError
+    without Python's or NumPy's headers; CompileError (the compiler's output) when it fails."""
+    inc = _python_includes()
+    if inc is None:
+        raise NoCompilerError("prps.mechanics.fastrhs: Python's or NumPy's headers are missing; "
+                              "use Model.rhs")
+    return kinematics.compile_cached(extension_source(src), "prps_rhs_ext", _FLAGS + inc)
+
+
 def _load_ext():
-    """The extension module ``_prps_rhs``, or None where Python's or NumPy's headers are missing
-    (the ctypes library is used then). Raises NoCompilerError / CompileError as _load does."""
+    """The extension module ``_prps_rhs`` (compiled once). Raises NoCompilerError (no compiler,
+    or no Python or NumPy headers) or CompileError."""
     global _ext
     if _ext is not None:
         return _ext
-    inc = _python_includes()
-    if inc is None:
-        return None
-    path = kinematics.compile_cached(extension_source(), "prps_rhs_ext", _FLAGS + inc)
+    path = build_library()
     if path is None:
         raise NoCompilerError("prps.mechanics.fastrhs: no C compiler found (set CC); use Model.rhs")
     loader = importlib.machinery.ExtensionFileLoader("_prps_rhs", str(path))
@@ -129,36 +130,6 @@ def _load_ext():
         raise RuntimeError(f"{path}: parameter table differs from prps_generated (stale library?)")
     _ext = mod
     return mod
-
-
-def bind(lib: ctypes.CDLL) -> ctypes.CDLL:
-    """Declare the C entry points of a compiled :func:`source` to ctypes, after checking its
-    parameter table's hash; returns ``lib``."""
-    lib.prps_rhs_table.restype = ctypes.c_char_p
-    got = (lib.prps_rhs_table().decode(), lib.prps_rhs_nparams(), lib.prps_rhs_nflags())
-    if got != _abi():
-        raise RuntimeError(f"{lib._name}: parameter table differs from prps_generated (stale "
-                           "library?)")
-    vp = ctypes.c_void_p
-    lib.prps_rhs_new.argtypes = [vp, vp, vp, vp]
-    lib.prps_rhs_new.restype = vp
-    lib.prps_rhs_free.argtypes = [vp]
-    lib.prps_rhs_free.restype = None
-    lib.prps_rhs_eval.argtypes = [vp, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
-                                  ctypes.c_long, ctypes.c_double, vp, vp, vp, ctypes.c_int]
-    lib.prps_rhs_eval.restype = ctypes.c_long
-    return lib
-
-
-def _load() -> ctypes.CDLL:
-    global _lib
-    if _lib is not None:
-        return _lib
-    path = build_library()
-    if path is None:
-        raise NoCompilerError("prps.mechanics.fastrhs: no C compiler found (set CC); use Model.rhs")
-    _lib = bind(ctypes.CDLL(str(path)))
-    return _lib
 
 
 def _default_threads() -> int:
@@ -175,40 +146,6 @@ def mode_args(model, mode) -> tuple[int, int, int, float]:
     return (_KINDS[model.kind(mode)], _REPS[model._rep(mode)], chart, float(mode.t_stretch))
 
 
-class _CtypesRhs:
-    """The extension's ``Rhs`` through ctypes, where Python's headers are missing (same calling
-    convention: ``(t, x)``; other inputs go to ``fallback(t, x)``, failures to ``failed``)."""
-
-    def __init__(self, P, F, atm, wind, threads, fallback, failed, kind, rep, chart, t_s) -> None:
-        lib = _load()
-        self._arrays = (P, F, atm, wind)
-        ctx = lib.prps_rhs_new(P.ctypes.data, F.ctypes.data, atm.ctypes.data, wind.ctypes.data)
-        if not ctx:
-            raise MemoryError("prps_rhs_new")
-        self._ctx = ctx
-        self._finalizer = weakref.finalize(self, lib.prps_rhs_free, ctx)
-        self._eval = lib.prps_rhs_eval
-        self._mode = (kind, rep, chart, t_s)
-        self.threads, self._fallback, self._failed = threads, fallback, failed
-
-    def __call__(self, t, x):
-        if not (type(x) is np.ndarray and x.dtype is _F8 and x.ndim >= 1
-                and x.shape[-1] == N_X and x.flags.c_contiguous):
-            return self._fallback(t, x)
-        if isinstance(t, (str, bytes)):  # float() would parse it; the extension refuses it
-            raise TypeError(f"t must be a real number, not {type(t).__name__}")
-        t = float(t)
-        n = x.size // N_X
-        out = np.empty(x.shape)
-        if n == 0:
-            return out
-        status = np.empty(n, dtype=np.intc)
-        if self._eval(self._ctx, *self._mode, n, t, x.ctypes.data, out.ctypes.data,
-                      status.ctypes.data, self.threads):
-            self._failed(status)
-        return out
-
-
 class FastRhs:
     """``Model.rhs`` in C: ``FastRhs(model)(t, x, mode)`` for x of shape (24,) or (..., 24).
 
@@ -220,11 +157,10 @@ class FastRhs:
     singular : "raise" (default, as ``Model.rhs``): a singular state raises
         :class:`numpy.linalg.LinAlgError`; "nan": its row of the result is NaN and the others
         are returned (for batches of independent trajectories, ``integrate.rk4_many``).
-    bridge : "extension" (default where Python's headers are found) or "ctypes".
 
     Raises
     ------
-    NoCompilerError : no C compiler (use ``model.rhs``).
+    NoCompilerError : no C compiler, or no Python or NumPy headers (use ``model.rhs``).
     CompileError : the compiler failed (its output).
     NotImplementedError : an atmosphere model the C code does not know.
 
@@ -237,20 +173,14 @@ class FastRhs:
     NaN, not errors. Complex states (complex-step derivatives) take the model's NumPy path.
     """
 
-    def __init__(self, model, threads: int | None = None, singular: str = "raise",
-                 bridge: str | None = None) -> None:
+    def __init__(self, model, threads: int | None = None, singular: str = "raise") -> None:
         if singular not in ("raise", "nan"):
             raise ValueError(f"singular must be 'raise' or 'nan', got {singular!r}")
-        if bridge not in (None, "extension", "ctypes"):
-            raise ValueError(f"bridge must be 'extension' or 'ctypes', got {bridge!r}")
         self._raise_singular = singular == "raise"
         self._model = weakref.ref(model)
-        ext = None if bridge == "ctypes" else _load_ext()
-        if bridge == "extension" and ext is None:
-            raise NoCompilerError("prps.mechanics.fastrhs: Python's headers are missing (no extension)")
-        self._kind = ext.Rhs if ext is not None else _CtypesRhs
+        self._kind = _load_ext().Rhs
         P, F = parameters.pack(model)
-        F = np.ascontiguousarray(F.astype(np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")))
+        F = np.ascontiguousarray(F.astype(np.dtype("l")))  # C long, the flags' type in C
         self._arrays = (np.ascontiguousarray(P), F, parameters.atmosphere_table(model),
                         parameters.wind_table(model))
         self._threads = _default_threads() if threads is None else max(1, int(threads))
@@ -309,10 +239,11 @@ def singular_text(status: np.ndarray) -> str:
             f"state(s), first at index {bad[0]}")
 
 
-#: what :func:`lanes` writes per state into ``dg``: the loads kernel's diagnostics (prps_rhs.c's
-#: PRPS_NDIAG, in the order of codegen.models' loads outputs)
-DIAGNOSTICS = ("tension", "alpha_pay", "q_pay", "alpha_par", "q_par", "wake", "aero_pay",
-               "aero_par")
+#: what :func:`lanes` writes per state into ``dg``: the loads kernel's outputs from ``tension``
+#: to ``aero_par``, in their order (prps_rhs.c's NDIAG, from the same generated offsets)
+DIAGNOSTICS = tuple(name for name, (off, _) in _K.OUTPUTS["loads_flight"].items()
+                    if _K.OUTPUTS["loads_flight"]["tension"][0] <= off
+                    <= _K.OUTPUTS["loads_flight"]["aero_par"][0])
 
 
 def has_lanes() -> bool:
@@ -337,11 +268,7 @@ def lanes():
     ``k``, ``pre`` None: ``k1 = f(t1, x1)`` only ((n,), (n, 24); ``dg`` may be None). Every
     lane's numbers are bit for bit the one-state call's. Raises NoCompilerError where there is
     no extension."""
-    ext = _load_ext()
-    if ext is None:
-        raise NoCompilerError("prps.mechanics.fastrhs: the batched engine needs the CPython "
-                              "extension (Python's headers)")
-    return ext.lanes
+    return _load_ext().lanes
 
 
 def fast_rhs(model, threads: int | None = None, singular: str = "raise") -> FastRhs | None:

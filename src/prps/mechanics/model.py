@@ -32,8 +32,6 @@ from prps_generated import models_numpy as _K
 from prps_generated.layout import POINTS
 
 _E_X = np.array([1.0, 0.0, 0.0])
-_KIN_P = ("L_cm", "Lcm_x0", "Lcm_t", "ddL_cm", "L2cm", "L2cm_L")  # the kinematics' after r(J1/O1)
-_N_P = 3 + len(_KIN_P)
 
 
 def _aero(sec) -> BodyAero | None:
@@ -284,30 +282,15 @@ class Model:
 
     def _mass_state(self, raw: np.ndarray, size: np.ndarray) -> MassState:
         o = _K.OUTPUTS["mass_flight"]
-        r = lambda name: raw[..., o[name][0]]  # noqa: E731
-        p = self.params
+        r = lambda name: raw[..., o[name][0]:o[name][0] + o[name][1]]  # noqa: E731
         batch = raw.shape[:-1]
-        zeros = np.zeros(batch)
-        mass = np.stack([p.m1 + zeros, r("m2"), r("m3")], -1)
-        mass_rate = np.stack([zeros, zeros, r("m3_rate")], -1)
-        inertia = np.zeros(batch + (3, 3, 3))
-        inertia[..., 0, :, :] = p.I1
-        inertia[..., 1, 1, 1] = inertia[..., 1, 2, 2] = r("I2")  # Eq. 30
-        inertia[..., 2, 0, 0] = r("Ixx3")  # Eqs. 31-32
-        inertia[..., 2, 1, 1] = r("Iyy3")
-        inertia[..., 2, 2, 2] = r("Izz3")
-        inertia_rate = np.zeros_like(inertia)
-        inertia_rate[..., 1, 1, 1] = inertia_rate[..., 1, 2, 2] = r("I2_rate")
-        inertia_rate[..., 2, 0, 0] = r("Ixx3_rate")
-        inertia_rate[..., 2, 1, 1] = r("Iyy3_rate")
-        inertia_rate[..., 2, 2, 2] = r("Izz3_rate")
-        material = np.stack([p.m1 + zeros, r("material2"), r("material3")], -1)
-        kp = np.empty(batch + (_N_P,))
-        kp[..., 0:3] = p.r_J1_O1
-        for k, name in enumerate(_KIN_P):
-            kp[..., 3 + k] = r(name)
-        return MassState(mass, mass_rate, inertia, inertia_rate, material, r("offset"), kp,
-                         r("canopy"), size, raw, r("included"), r("apparent"))
+        material = np.stack([self.params.m1 + np.zeros(batch), r("material2")[..., 0],
+                             r("material3")[..., 0]], -1)
+        # the arrays of Eq. 3's kernels, as the mass kernel packs them (codegen.kernels.eq3_masses)
+        return MassState(r("mass"), r("mass_rate"), r("inertia").reshape(batch + (3, 3, 3)),
+                         r("inertia_rate").reshape(batch + (3, 3, 3)), material,
+                         r("offset")[..., 0], r("kp"), r("canopy")[..., 0], size, raw,
+                         r("included")[..., 0], r("apparent")[..., 0])
 
     @staticmethod
     def L_cm_rate(x: np.ndarray, ms: MassState) -> np.ndarray:
@@ -389,7 +372,7 @@ class Model:
             rho = [self._rho_frozen, 0.0, 0.0]
         rep = self._rep(mode)
         ms = _MASS_SCALAR[rep](xs, rho, size, P)
-        p = self.params.r_J1_O1.tolist() + [ms[i] for i in _KP_INDEX]
+        p = ms[_MI["kp"]:_MI["kp"] + kinematics.N_P]
         o = kinematics.SCALAR_KERNELS[mode.charts](xs[:N_DOF], xs[N_DOF:], p)
         kind = self.kind(mode)
         h = _WHERE_SCALAR[kind](o, ms, P)
@@ -398,15 +381,8 @@ class Model:
         for k in range(3):
             look += wind.velocity_scalar(h[k])
         lo = _LOADS_SCALAR[kind](o, ms, xs, size[:1], look, P)
-        m = self._m_scalar
-        I = self._I_scalar
-        I[18], I[22], I[26] = ms[_MI["Ixx3"]], ms[_MI["Iyy3"]], ms[_MI["Izz3"]]
-        I[13] = I[17] = ms[_MI["I2"]]
-        Id = [0.0] * 27
-        Id[18], Id[22], Id[26] = ms[_MI["Ixx3_rate"]], ms[_MI["Iyy3_rate"]], ms[_MI["Izz3_rate"]]
-        Id[13] = Id[17] = ms[_MI["I2_rate"]]
-        m[1], m[2] = ms[_MI["m2"]], ms[_MI["m3"]]
-        md = [0.0, 0.0, ms[_MI["m3_rate"]]]
+        I, Id = ms[_MI["inertia"]:_MI["inertia"] + 27], ms[_MI["inertia_rate"]:_MI["inertia_rate"] + 27]
+        m, md = ms[_MI["mass"]:_MI["mass"] + 3], ms[_MI["mass_rate"]:_MI["mass_rate"] + 3]
         off = kinematics.OFFSETS
         w = o[off["omega"]:off["omega"] + 9]
         al = o[off["alpha_r"]:off["alpha_r"] + 9]
@@ -427,10 +403,6 @@ class Model:
             return self.__P_list
         except AttributeError:
             self.__P_list = self.P.tolist()
-            I = [0.0] * 27
-            I[0:9] = np.asarray(self.params.I1, float).ravel().tolist()
-            self._I_scalar = I
-            self._m_scalar = [self.params.m1, self.params.m2, 0.0]
             return self.__P_list
 
     def rhs_in(self, mode: Mode):
@@ -484,7 +456,6 @@ _MASS_SCALAR = {rep: getattr(_K, f"mass_{rep}_scalar") for rep in ("flight", "de
 _WHERE_SCALAR = {k: getattr(_K, f"where_{k}_scalar") for k in ("flight", "bagged", "snatch")}
 _LOADS_SCALAR = {k: getattr(_K, f"loads_{k}_scalar") for k in ("flight", "bagged", "snatch")}
 _MI = {name: off for name, (off, _) in _K.OUTPUTS["mass_flight"].items()}
-_KP_INDEX = [_MI[n] for n in _KIN_P]
 
 
 def _switch(x: np.ndarray, mode: Mode, k: int) -> tuple[np.ndarray, Mode]:
