@@ -208,12 +208,13 @@ static void eval_block(const prps_ctx *const *c, long cs, const double *size, lo
     prps_kinematics_v_by_chart[c[0]->chart](qv, uv, pv, ov);
     prps_mass_matrix_v(ov, Iv, mv, Av);
     for (long l = 0; l < PRPS_W; ++l) {
-        memset(br, 0, sizeof br); /* the lanes past nl: zero loads */
         if (l < nl) { /* what the loads read: all but Omega, V (the vector stages') and qdot */
             for (int i = 0; i < PRPS_OFF_OMEGA_P; ++i) o[i] = ov[i][l];
             for (int i = PRPS_OFF_ALPHA_R; i < PRPS_OFF_V_P; ++i) o[i] = ov[i][l];
             for (int i = PRPS_OFF_A_R; i < PRPS_OFF_QDOT; ++i) o[i] = ov[i][l];
             loads(c[l * cs], size + l * ss, x + l * NX, o, ms[l], br, dg ? dg + l * NDIAG : NULL);
+        } else {
+            memset(br, 0, sizeof br); /* the lanes past nl: zero loads */
         }
         for (int i = 0; i < 9; ++i) mom[i][l] = br[i], frc[i][l] = br[9 + i];
     }
@@ -242,14 +243,15 @@ static void lanes_block(const prps_ctx *const *c, long cs, const double *size, l
 }
 
 /* ---- jobs: a batch, or a study's lanes, shared by threads --------------------------------------- */
-/* Lane i in context c[i * cs]. h NULL: k1 = f(t1, x1) (one size for all when size is set); else
-   m[i] RK4 steps of lane i, step s from step s - 1's (t1, x1, k1) (rows of n lanes). */
+/* Lane i in context c[i * cs]. h NULL: k1 = f(t1, x) (one size for all when size is set); else
+   m[i] RK4 steps of lane i from (t, x, k), step s from step s - 1's (t1, x1, k1) (rows of n
+   lanes). */
 typedef struct {
     const prps_ctx *const *c;
     long cs;
     const double *size;
-    const double *t, *h, *t1, *x, *k, *x1;
-    double *k1, *x1w, *dg;
+    const double *t, *h, *t1, *x, *k;
+    double *x1, *k1, *dg;
     int *pre, *post;
     const long *m;
     long n, next; /* next: the first lane no thread has taken (atomic) */
@@ -270,7 +272,7 @@ static void step_block(const job *j, long s, long i, long nl)
 {
     long n = j->n, r = s * n + i; /* this step's row */
     const prps_ctx *const *c = j->c + i;
-    const double *t = s ? j->t1 + r - n : j->t + i, *x = s ? j->x1w + (r - n) * NX : j->x + i * NX;
+    const double *t = s ? j->t1 + r - n : j->t + i, *x = s ? j->x1 + (r - n) * NX : j->x + i * NX;
     const double *k = s ? j->k1 + (r - n) * NX : j->k + i * NX, *h = j->h + r;
     double xs[PRPS_W * NX], k2[PRPS_W * NX], k3[PRPS_W * NX], k4[PRPS_W * NX];
     double sh[3 * PRPS_W], s1[3 * PRPS_W]; /* the sizes at t + h/2 (k2, k3) and t + h (k4) */
@@ -287,7 +289,7 @@ static void step_block(const job *j, long s, long i, long nl)
     }
     stage_point(nl, x, h, 1.0, k3, xs);
     lanes_block(c, 1, s1, 3, nl, xs, k4, NULL, st);
-    double *x1 = j->x1w + r * NX;
+    double *x1 = j->x1 + r * NX;
     for (long l = 0; l < nl; ++l) {
         j->pre[r + l] = pre[l] | st[l];
         double h6 = h[l] / 6;
@@ -309,7 +311,7 @@ static void run_lanes(const job *j, long i, long nl)
         const double *sz = j->size;
         if (!sz)
             for (long l = 0; l < nl; ++l) size_at(j->c[i + l], j->t1[i + l], size + 3 * l);
-        lanes_block(j->c + i * j->cs, j->cs, sz ? sz : size, sz ? 0 : 3, nl, j->x1 + i * NX,
+        lanes_block(j->c + i * j->cs, j->cs, sz ? sz : size, sz ? 0 : 3, nl, j->x + i * NX,
                     j->k1 + i * NX, j->dg ? j->dg + i * NDIAG : NULL, j->post + i);
         return;
     }
@@ -363,7 +365,7 @@ static long prps_rhs_eval(const prps_ctx *c, long n, double t, const double *x, 
 {
     double size[3];
     size_at(c, t, size);
-    job j = {.c = &c, .cs = 0, .size = size, .x1 = x, .k1 = dx, .post = status, .n = n};
+    job j = {.c = &c, .cs = 0, .size = size, .x = x, .k1 = dx, .post = status, .n = n};
     run_parallel(&j, nthreads, n);
     long bad = 0;
     for (long i = 0; i < n; ++i)
@@ -382,7 +384,7 @@ static void prps_rhs_lanes(const prps_ctx *const *c, long n, long steps, const l
                            const double *k, double *x1, double *k1, double *dg, int *pre,
                            int *post, int nthreads)
 {
-    job j = {.c = c, .cs = 1, .t = t, .h = h, .t1 = t1, .x = x, .k = k, .x1 = x1, .k1 = k1,
-             .x1w = x1, .dg = dg, .pre = pre, .post = post, .m = m, .n = n};
+    job j = {.c = c, .cs = 1, .t = t, .h = h, .t1 = t1, .x = h ? x : x1, .k = k, .x1 = x1,
+             .k1 = k1, .dg = dg, .pre = pre, .post = post, .m = m, .n = n}; /* x1 read alone */
     run_parallel(&j, nthreads, n * (h ? 4 * steps : 1)); /* a step: 4 evaluations */
 }

@@ -51,8 +51,9 @@ static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
         !(c.atm = data_of(atm, NPY_DOUBLE, -1, 0, "atm")) ||
         !(c.wind = data_of(wind, NPY_DOUBLE, -1, 0, "wind")))
         return -1;
-    if (c.chart < 0 || c.chart >= PRPS_N_CHART_COMBINATIONS || c.kind < 0 || c.kind > 2 ||
-        c.rep < 0 || c.rep > 2) {
+    if (c.chart < 0 || c.chart >= PRPS_N_CHART_COMBINATIONS || c.kind < 0 ||
+        c.kind >= (int)(sizeof prps_loads_by_kind / sizeof *prps_loads_by_kind) || c.rep < 0 ||
+        c.rep >= (int)(sizeof prps_mass_by_rep / sizeof *prps_mass_by_rep)) {
         PyErr_SetString(PyExc_ValueError, "Rhs: no such mode");
         return -1;
     }

@@ -40,7 +40,6 @@ __all__ = ["FastRhs", "NoCompilerError", "build_library", "fast_rhs", "source", 
            "mode_args", "lanes", "DIAGNOSTICS", "singular_text"]
 
 N_X = 2 * len(layout.Q_NAMES)
-_F8 = np.dtype(float)
 #: states per vector in the batch path (2: SSE2, every x86-64; the vector code's results equal
 #: the one-state code's bit for bit)
 VECTOR_WIDTH = 2
@@ -249,9 +248,10 @@ DIAGNOSTICS = tuple(name for name, (off, _) in _K.OUTPUTS["loads_flight"].items(
 def has_lanes() -> bool:
     """Whether :func:`lanes` can be had here (a C compiler and Python's headers)."""
     try:
-        return _load_ext() is not None
+        _load_ext()
     except NoCompilerError:
         return False
+    return True
 
 
 def lanes():

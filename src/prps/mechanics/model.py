@@ -281,8 +281,7 @@ class Model:
         return self._mass_state(raw, size)
 
     def _mass_state(self, raw: np.ndarray, size: np.ndarray) -> MassState:
-        o = _K.OUTPUTS["mass_flight"]
-        r = lambda name: raw[..., o[name][0]:o[name][0] + o[name][1]]  # noqa: E731
+        r = lambda name: raw[..., _MS[name]]  # noqa: E731
         batch = raw.shape[:-1]
         material = np.stack([self.params.m1 + np.zeros(batch), r("material2")[..., 0],
                              r("material3")[..., 0]], -1)
@@ -372,7 +371,7 @@ class Model:
             rho = [self._rho_frozen, 0.0, 0.0]
         rep = self._rep(mode)
         ms = _MASS_SCALAR[rep](xs, rho, size, P)
-        p = ms[_MI["kp"]:_MI["kp"] + kinematics.N_P]
+        p = ms[_MS["kp"]]
         o = kinematics.SCALAR_KERNELS[mode.charts](xs[:N_DOF], xs[N_DOF:], p)
         kind = self.kind(mode)
         h = _WHERE_SCALAR[kind](o, ms, P)
@@ -381,8 +380,7 @@ class Model:
         for k in range(3):
             look += wind.velocity_scalar(h[k])
         lo = _LOADS_SCALAR[kind](o, ms, xs, size[:1], look, P)
-        I, Id = ms[_MI["inertia"]:_MI["inertia"] + 27], ms[_MI["inertia_rate"]:_MI["inertia_rate"] + 27]
-        m, md = ms[_MI["mass"]:_MI["mass"] + 3], ms[_MI["mass_rate"]:_MI["mass_rate"] + 3]
+        I, Id, m, md = (ms[_MS[k]] for k in ("inertia", "inertia_rate", "mass", "mass_rate"))
         off = kinematics.OFFSETS
         w = o[off["omega"]:off["omega"] + 9]
         al = o[off["alpha_r"]:off["alpha_r"] + 9]
@@ -452,10 +450,11 @@ class Model:
         return tuple(ev)
 
 
-_MASS_SCALAR = {rep: getattr(_K, f"mass_{rep}_scalar") for rep in ("flight", "deploy", "given")}
-_WHERE_SCALAR = {k: getattr(_K, f"where_{k}_scalar") for k in ("flight", "bagged", "snatch")}
-_LOADS_SCALAR = {k: getattr(_K, f"loads_{k}_scalar") for k in ("flight", "bagged", "snatch")}
-_MI = {name: off for name, (off, _) in _K.OUTPUTS["mass_flight"].items()}
+_MASS_SCALAR = {rep: getattr(_K, f"mass_{rep}_scalar") for rep in _K.REPS}
+_WHERE_SCALAR = {k: getattr(_K, f"where_{k}_scalar") for k in _K.KINDS}
+_LOADS_SCALAR = {k: getattr(_K, f"loads_{k}_scalar") for k in _K.KINDS}
+#: the mass kernels' outputs by name (every representation's layout is the same)
+_MS = {name: slice(off, off + n) for name, (off, n) in _K.OUTPUTS["mass_flight"].items()}
 
 
 def _switch(x: np.ndarray, mode: Mode, k: int) -> tuple[np.ndarray, Mode]:
