@@ -453,11 +453,14 @@ def flops() -> dict:
     except OSError:
         pass
     if mhz:
-        # the hardware's double-precision ceiling: 2 FMA units x 8 lanes (AVX-512) x 2 flops;
-        # the code as compiled (SSE2, no FMA: 2 lanes x 2 arithmetic ports): 4 flops per cycle
-        out["cpu_mhz"] = mhz
-        out["peak_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 32
-        out["sse2_ceiling_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 4
+        # the hardware's double-precision ceiling at the vector width W the extension is built
+        # for: 2 FMA units x W lanes x 2 flops; the code as compiled (no FMA contraction:
+        # 2 arithmetic ports x W lanes): 2 W flops per cycle
+        from prps.mechanics.fastrhs import VECTOR_WIDTH as w
+
+        out["cpu_mhz"], out["vector_width"] = mhz, w
+        out["peak_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 4 * w
+        out["compiled_ceiling_gflops_all_cores"] = (os.cpu_count() or 1) * mhz * 1e-3 * 2 * w
     return out
 
 
@@ -697,12 +700,13 @@ def targets(res: dict) -> list[dict]:
     bt = res["batched_state_evals_per_s"]
     fl = res["flops_per_evaluation"]
     big = max(int(k.rsplit("_", 1)[1]) for k in bt if k.startswith("c_batch_") and k[8:].isdigit())
-    if "sse2_ceiling_gflops_all_cores" in fl:
+    if "compiled_ceiling_gflops_all_cores" in fl:
         g = fl["total_flight"] * bt[f"c_batch_{big}"] / 1e9
         out.append({"target": "(info) c batch, open canopy, arithmetic rate", "figure":
-                    f"{g:.3g} GFLOP/s = {g / fl['sse2_ceiling_gflops_all_cores']:.0%} of the SSE2 "
-                    f"ceiling (as compiled), {g / fl['peak_gflops_all_cores']:.1%} of the AVX-512 "
-                    f"FMA peak ({fl['total_flight']} flops per flight evaluation, batch {big})",
+                    f"{g:.3g} GFLOP/s = {g / fl['compiled_ceiling_gflops_all_cores']:.0%} of the "
+                    f"ceiling as compiled ({fl['vector_width']} doubles a vector, no FMA), "
+                    f"{g / fl['peak_gflops_all_cores']:.1%} of the FMA peak at that width "
+                    f"({fl['total_flight']} flops per flight evaluation, batch {big})",
                     "status": "info"})
     return out
 

@@ -243,7 +243,8 @@ def test_shapes_and_inputs():
     assert a is not b and np.array_equal(a, b)  # a fresh array each call
     with pytest.raises(ValueError):
         fast(9.0, np.zeros(23))
-    np.testing.assert_allclose(fast(9.0, xs[0] + 0j).real, out[0], rtol=1e-9, atol=1e-9)  # NumPy
+    with pytest.raises(TypeError, match="complex"):  # real states only, as Model.rhs
+        fast(9.0, xs[0] + 0j)
 
 
 def test_compiled_callable():
@@ -270,7 +271,7 @@ def test_compiled_callable():
 
 def test_model_rhs_is_the_compiled_call():
     """Backend c: what the integrators step in a mode is the compiled callable (no Python frame
-    per call); complex inputs take the NumPy path, as for backend numpy."""
+    per call); complex states are refused by both backends (not silently made real)."""
     model = prps.Model(prps.load_case(END_TO_END), backend="c")
     mode = PHASES[4][1]
     assert model.rhs_in(mode) is model._fast.bound(mode)
@@ -279,12 +280,15 @@ def test_model_rhs_is_the_compiled_call():
     assert group_error(model.rhs(9.0, x, mode), model._rhs_numpy(9.0, x, mode)) < tolerance(
         model, 9.0, x, mode)
     numpy_model = prps.Model(prps.load_case(END_TO_END))
-    np.testing.assert_array_equal(model.rhs(9.0, x + 0j, mode), numpy_model.rhs(9.0, x + 0j, mode))
+    for m in (model, numpy_model):  # complex steps would lose their imaginary part in the lookups
+        for xc in (x + 0j, np.stack([x, x]) + 0j):
+            with pytest.raises(TypeError, match="complex states are not supported"):
+                m.rhs(9.0, xc, mode)
 
 
 def test_models_are_garbage_collected():
-    """The compiled callable holds bound methods of its FastRhs (a cycle through a C object):
-    it takes part in garbage collection, so models do not leak (a study builds thousands)."""
+    """The compiled callable refers to no Python object that could hold it (its ``failed`` is
+    a plain function), so models do not leak (a study builds thousands)."""
     import gc
     import weakref
 
@@ -355,7 +359,7 @@ def test_compile_error_is_verbatim():
 
 
 def test_no_compiler(monkeypatch):
-    monkeypatch.setattr(fastrhs, "_ext", None)
+    monkeypatch.setattr(fastrhs, "_exts", {})
     monkeypatch.setattr(kinematics, "_compiler", lambda: None)
     model = _model(VALIDATION, {})
     assert fastrhs.build_library() is None
@@ -429,3 +433,27 @@ def test_vector_lanes_are_independent_and_equal_single_states():
         for k in range(7):
             np.testing.assert_array_equal(out[k], fast(t, xs[k], mode))
         assert np.isnan(out[2, 12:]).any() and np.all(np.isfinite(out[[0, 1, 3, 4, 5, 6]]))
+
+
+def test_every_vector_width_gives_the_same_bits():
+    """The extension built for 2, 4 and 8 doubles per vector (SSE2, AVX2, AVX-512, where this
+    CPU has them: VECTOR_WIDTH is its widest) gives the same batch bit for bit, as the one-state
+    code does: no FMA contraction, the lanes' operations are the scalar ones."""
+    model = _model(END_TO_END, {})
+    widths = [w for w in (2, 4, 8) if w <= fastrhs.VECTOR_WIDTH]
+    for t, mode in (PHASES[0], PHASES[5]):
+        xs = random_states(model, 37, 31, mode)  # 37: the last vector part full at every width
+        ref = np.array([fastrhs.FastRhs(model, threads=1, width=2)(t, x, mode) for x in xs])
+        for w in widths:
+            np.testing.assert_array_equal(fastrhs.FastRhs(model, threads=1, width=w)(t, xs, mode),
+                                          ref)
+    with pytest.raises(ValueError, match="width"):
+        fastrhs.FastRhs(model, width=3)
+
+
+def test_vector_width_from_the_environment(monkeypatch):
+    monkeypatch.setenv("PRPS_VECTOR_WIDTH", "4")
+    assert fastrhs._vector_width() == 4
+    monkeypatch.setenv("PRPS_VECTOR_WIDTH", "16")
+    with pytest.warns(UserWarning, match="PRPS_VECTOR_WIDTH"):
+        assert fastrhs._vector_width() in (2, 4, 8)

@@ -47,11 +47,7 @@ static void grid_cubic(const double *cells, long n, double u, double *F, double 
         *dF = s;
         return;
     }
-    if (u != u) {
-        *F = *dF = u;
-        return;
-    }
-    *F = cells[0] + cells[1] * u;
+    *F = cells[0] + cells[1] * u; /* u < 0, or NaN (then F is NaN) */
     *dF = cells[1];
 }
 

@@ -1,11 +1,11 @@
 /* The CPython face of prps_rhs.c (compiled after it, in one translation unit, by
    prps/mechanics/fastrhs.py): one right-hand-side evaluation from Python is one C call.
 
-   Rhs(P, F, atm, wind, threads, fallback, failed, kind, rep, chart, t_stretch): a model's packed
-   arrays (prps.mechanics.parameters, kept alive by the object) in one mode (fastrhs.mode_args).
-   Rhs(t, x) -> dx, a new array shaped like x (..., 24); an x that is not a C-contiguous float64
-   array goes to fallback(t, x); failed(status) gets the per-state codes when a state is singular
-   (it may raise). ``threads`` share a large batch; the GIL is released during the call.
+   Rhs(P, F, atm, wind, threads, failed, kind, rep, chart, t_stretch): a model's packed arrays
+   (prps.mechanics.parameters, kept alive by the object) in one mode (fastrhs.mode_args).
+   Rhs(t, x) -> dx, a new float64 array shaped like x (..., 24). Where a state is singular,
+   last_status holds the per-state codes and failed(last_status) is called (None: not; it may
+   raise). ``threads`` share a large batch; the GIL is released during the call.
 
    lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the list of
    Rhs rhs (fastrhs.lanes documents the arrays).
@@ -16,7 +16,7 @@ typedef struct {
     PyObject_HEAD
     prps_ctx ctx;
     PyObject *arrays; /* tuple: P, F, atm, wind (ctx points into them) */
-    PyObject *fallback, *failed;
+    PyObject *failed, *last_status; /* failed: a plain function (no GC: it must not hold us) */
     int threads;
 } RhsObject;
 
@@ -36,15 +36,15 @@ static void *data_of(PyObject *a, int typenum, npy_intp n, int write, const char
 
 static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
 {
-    PyObject *P, *F, *atm, *wind, *fallback, *failed;
+    PyObject *P, *F, *atm, *wind, *failed;
     prps_ctx c;
     int threads;
     if (kw && PyDict_Size(kw)) {
         PyErr_SetString(PyExc_TypeError, "Rhs takes positional arguments only");
         return -1;
     }
-    if (!PyArg_ParseTuple(args, "OOOOiOOiiid:Rhs", &P, &F, &atm, &wind, &threads, &fallback,
-                          &failed, &c.kind, &c.rep, &c.chart, &c.t_stretch))
+    if (!PyArg_ParseTuple(args, "OOOOiOiiid:Rhs", &P, &F, &atm, &wind, &threads, &failed, &c.kind,
+                          &c.rep, &c.chart, &c.t_stretch))
         return -1;
     if (!(c.P = data_of(P, NPY_DOUBLE, PRPS_N_PARAMS, 0, "P")) ||
         !(c.F = data_of(F, NPY_LONG, PRPS_N_FLAGS, 0, "F")) ||
@@ -57,49 +57,31 @@ static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
         PyErr_SetString(PyExc_ValueError, "Rhs: no such mode");
         return -1;
     }
-    if (!PyCallable_Check(fallback) || !PyCallable_Check(failed)) {
-        PyErr_SetString(PyExc_TypeError, "Rhs: fallback and failed must be callable");
+    if (failed != Py_None && !PyCallable_Check(failed)) {
+        PyErr_SetString(PyExc_TypeError, "Rhs: failed must be callable or None");
         return -1;
     }
     PyObject *arrays = PyTuple_Pack(4, P, F, atm, wind);
     if (!arrays) return -1;
     Py_XSETREF(self->arrays, arrays);
-    Py_INCREF(fallback);
-    Py_XSETREF(self->fallback, fallback);
-    Py_INCREF(failed);
-    Py_XSETREF(self->failed, failed);
+    Py_XSETREF(self->failed, Py_NewRef(failed));
     self->ctx = c;
     self->threads = threads;
     return 0;
 }
 
-static int Rhs_traverse(RhsObject *self, visitproc visit, void *arg)
-{
-    Py_VISIT(self->arrays);
-    Py_VISIT(self->fallback);
-    Py_VISIT(self->failed);
-    return 0;
-}
-
-static int Rhs_clear(RhsObject *self) /* the callbacks may refer back to us (bound methods) */
-{
-    Py_CLEAR(self->fallback);
-    Py_CLEAR(self->failed);
-    return 0;
-}
-
 static void Rhs_dealloc(RhsObject *self)
 {
-    PyObject_GC_UnTrack(self);
-    Rhs_clear(self);
     Py_CLEAR(self->arrays);
+    Py_CLEAR(self->failed);
+    Py_CLEAR(self->last_status);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
 static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
 {
     PyObject *tobj, *xobj;
-    if (!self->arrays || !self->fallback || !self->failed) {
+    if (!self->arrays) {
         PyErr_SetString(PyExc_RuntimeError, "Rhs: not initialised");
         return NULL;
     }
@@ -108,51 +90,57 @@ static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
         return NULL;
     }
     if (!PyArg_UnpackTuple(args, "Rhs", 2, 2, &tobj, &xobj)) return NULL;
-    PyArrayObject *x = (PyArrayObject *)xobj;
-    if (!PyArray_CheckExact(xobj) || PyArray_TYPE(x) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(x) ||
-        PyArray_NDIM(x) < 1 || PyArray_DIM(x, PyArray_NDIM(x) - 1) != NX)
-        return PyObject_CallFunctionObjArgs(self->fallback, tobj, xobj, NULL);
     double t = PyFloat_AsDouble(tobj);
     if (t == -1.0 && PyErr_Occurred()) return NULL;
+    /* x as it is if float64 in C order (the integrators' states), else a converted copy (lists,
+       views, float32); complex is refused (Model.rhs takes it on NumPy) */
+    PyArrayObject *x = (PyArrayObject *)xobj;
+    if (PyArray_CheckExact(xobj) && PyArray_TYPE(x) == NPY_DOUBLE && PyArray_ISCARRAY_RO(x) &&
+        PyArray_NDIM(x) >= 1)
+        Py_INCREF(x);
+    else if (!(x = (PyArrayObject *)PyArray_FROMANY(xobj, NPY_DOUBLE, 1, 0, NPY_ARRAY_CARRAY_RO)))
+        return NULL;
     npy_intp n = PyArray_SIZE(x) / NX;
-    PyObject *out = PyArray_SimpleNew(PyArray_NDIM(x), PyArray_DIMS(x), NPY_DOUBLE);
+    PyObject *out = NULL;
     int one, *status = n > 1 ? (int *)PyMem_Malloc(sizeof(int) * (size_t)n) : &one;
-    if (!out || !status) {
-        if (status && status != &one) PyMem_Free(status);
-        Py_XDECREF(out);
-        return out ? PyErr_NoMemory() : NULL;
-    }
-    PyThreadState *ts = n >= 64 ? PyEval_SaveThread() : NULL; /* the GIL, for batches */
-    long bad = n ? prps_rhs_eval(&self->ctx, (long)n, t, PyArray_DATA(x),
-                                 PyArray_DATA((PyArrayObject *)out), status, self->threads) : 0;
-    if (ts) PyEval_RestoreThread(ts);
-    if (bad) { /* failed(status), which may raise */
-        npy_intp dims[1] = {n};
-        PyObject *st = PyArray_SimpleNew(1, dims, NPY_INT), *ok = NULL;
-        if (st) {
-            memcpy(PyArray_DATA((PyArrayObject *)st), status, sizeof(int) * (size_t)n);
-            ok = PyObject_CallOneArg(self->failed, st);
-            Py_DECREF(st);
+    if (PyArray_DIM(x, PyArray_NDIM(x) - 1) != NX)
+        PyErr_Format(PyExc_ValueError, "Rhs: x must have shape (..., %d)", NX);
+    else if (!status || !(out = PyArray_SimpleNew(PyArray_NDIM(x), PyArray_DIMS(x), NPY_DOUBLE)))
+        PyErr_NoMemory();
+    else {
+        PyThreadState *ts = n >= 64 ? PyEval_SaveThread() : NULL; /* the GIL, for batches */
+        long bad = n ? prps_rhs_eval(&self->ctx, (long)n, t, PyArray_DATA(x),
+                                     PyArray_DATA((PyArrayObject *)out), status, self->threads) : 0;
+        if (ts) PyEval_RestoreThread(ts);
+        if (bad) { /* last_status = the codes; then failed(codes), which may raise */
+            PyObject *st = PyArray_SimpleNew(1, &n, NPY_INT), *ok = NULL;
+            if (st) {
+                memcpy(PyArray_DATA((PyArrayObject *)st), status, sizeof(int) * (size_t)n);
+                Py_XSETREF(self->last_status, st);
+                ok = self->failed == Py_None ? Py_NewRef(Py_None)
+                                             : PyObject_CallOneArg(self->failed, st);
+            }
+            if (!ok) Py_CLEAR(out);
+            Py_XDECREF(ok);
         }
-        if (!ok) Py_CLEAR(out);
-        Py_XDECREF(ok);
     }
-    if (status != &one) PyMem_Free(status);
+    if (status && status != &one) PyMem_Free(status);
+    Py_DECREF(x);
     return out;
 }
 
 static PyMemberDef Rhs_members[] = {
     {"threads", T_INT, offsetof(RhsObject, threads), 0, "threads that share a large batch"},
+    {"last_status", T_OBJECT, offsetof(RhsObject, last_status), READONLY,
+     "the per-state codes of the last call with a singular state (None before)"},
     {NULL, 0, 0, 0, NULL}};
 
 static PyTypeObject RhsType = {
     PyVarObject_HEAD_INIT(NULL, 0)
     .tp_name = "_prps_rhs.Rhs",
     .tp_basicsize = sizeof(RhsObject),
-    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
-    .tp_traverse = (traverseproc)Rhs_traverse,
-    .tp_clear = (inquiry)Rhs_clear,
-    .tp_doc = "Rhs(P, F, atm, wind, threads, fallback, failed, kind, rep, chart, t_stretch): "
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Rhs(P, F, atm, wind, threads, failed, kind, rep, chart, t_stretch): "
               "dx = rhs(t, x)",
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)Rhs_init,
@@ -245,14 +233,7 @@ static struct PyModuleDef prps_module = {PyModuleDef_HEAD_INIT, "_prps_rhs",
 PyMODINIT_FUNC PyInit__prps_rhs(void)
 {
     import_array();
-    if (PyType_Ready(&RhsType) < 0) return NULL;
     PyObject *m = PyModule_Create(&prps_module);
-    if (!m) return NULL;
-    Py_INCREF(&RhsType);
-    if (PyModule_AddObject(m, "Rhs", (PyObject *)&RhsType) < 0) {
-        Py_DECREF(&RhsType);
-        Py_DECREF(m);
-        return NULL;
-    }
+    if (m && PyModule_AddType(m, &RhsType) < 0) Py_CLEAR(m);
     return m;
 }

@@ -22,8 +22,10 @@ from __future__ import annotations
 import importlib.machinery
 import importlib.util
 import os
+import platform
 import sys
 import sysconfig
+import warnings
 import weakref
 from importlib import resources
 from pathlib import Path
@@ -40,13 +42,35 @@ __all__ = ["FastRhs", "NoCompilerError", "build_library", "fast_rhs", "source", 
            "mode_args", "lanes", "DIAGNOSTICS", "singular_text"]
 
 N_X = 2 * len(layout.Q_NAMES)
-#: states per vector in the batch path (2: SSE2, every x86-64; the vector code's results equal
-#: the one-state code's bit for bit)
-VECTOR_WIDTH = 2
+_ISA = {2: [], 4: ["-mavx2"], 8: ["-mavx512f"]}  # x86-64's vector extensions by doubles
+
+
+def _vector_width() -> int:
+    """The widest vector of doubles this CPU has: 8 (AVX-512), 4 (AVX2), else 2 (SSE2, every
+    x86-64, or a 128-bit vector elsewhere); $PRPS_VECTOR_WIDTH (2, 4 or 8) chooses instead."""
+    env = os.environ.get("PRPS_VECTOR_WIDTH", "")
+    if env in ("2", "4", "8"):
+        return int(env)
+    if env:
+        warnings.warn(f"PRPS_VECTOR_WIDTH must be 2, 4 or 8, got {env!r}: ignored", stacklevel=2)
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return 2
+    try:
+        flags = next((ln.split(":", 1)[1].split() for ln in Path("/proc/cpuinfo").open()
+                      if ln.startswith("flags")), [])
+    except OSError:
+        return 2
+    return 8 if "avx512f" in flags else 4 if "avx2" in flags else 2
+
+
+#: states per vector in the batch path, the CPU's widest (:func:`_vector_width`; the extension is
+#: built for it, and every lane's results equal the one-state code's bit for bit: no FMA
+#: contraction, ``-ffp-contract=off``)
+VECTOR_WIDTH = _vector_width()
 _OFFSET_MACROS = {"C_NB": "C_NB", "points": "POINTS", "omega": "OMEGA", "Omega": "OMEGA_P",
                   "alpha_r": "ALPHA_R", "v": "V", "V": "V_P", "a_r": "A_R", "qdot": "QDOT"}
-_FLAGS = ["-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-D_POSIX_C_SOURCE=200809L",
-          "-pthread"]
+_FLAGS = ["-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-ffp-contract=off",
+          "-D_POSIX_C_SOURCE=200809L", "-pthread"]
 _STATUS_TEXT = {1: "singular generalized mass matrix (Eq. 3)"}
 _KINDS = {k: i for i, k in enumerate(_K.KINDS)}  # the C codes of the generated dispatch tables
 _REPS = {r: i for i, r in enumerate(_K.REPS)}
@@ -56,11 +80,13 @@ class NoCompilerError(RuntimeError):
     """No C compiler was found (set CC): use ``Model.rhs`` (NumPy) instead."""
 
 
-def source() -> str:
-    """The driver's translation unit (without the extension module): the vector type, the
-    state's and the kernel output's layout, the generated files, ``prps_rhs.c``."""
+def source(width: int | None = None) -> str:
+    """The driver's translation unit (without the extension module): the vector type of
+    ``width`` doubles (default :data:`VECTOR_WIDTH`), the state's and the kernel output's layout,
+    the generated files, ``prps_rhs.c``."""
+    width = VECTOR_WIDTH if width is None else width
     prelude = ["/* prps.mechanics.fastrhs: the vector type of the lanes (GCC and Clang), PRPS_W states "
-               "per vector */", f"#define PRPS_W {VECTOR_WIDTH}",
+               "per vector */", f"#define PRPS_W {width}",
                "typedef double prps_vd __attribute__((vector_size(8 * PRPS_W)));",
                "#define PRPS_VD prps_vd",
                "/* prps.mechanics.fastrhs: the state's and the kinematics output's layout (layout.py) */",
@@ -74,7 +100,7 @@ def source() -> str:
     return "\n".join(prelude) + "\n" + "\n".join(parts) + "\n#line 1 \"prps_rhs.c\"\n" + rhs
 
 
-_ext = None  # the compiled extension module, once loaded
+_exts: dict = {}  # the compiled extension modules by vector width, once loaded
 
 
 def _python_includes() -> list[str] | None:
@@ -85,15 +111,16 @@ def _python_includes() -> list[str] | None:
     return ["-I" + py, "-I" + np.get_include()]
 
 
-def extension_source(src: str | None = None) -> str:
-    """The extension's translation unit: Python.h and NumPy first, :func:`source`, the module."""
+def extension_source(src: str | None = None, width: int | None = None) -> str:
+    """The extension's translation unit: Python.h and NumPy first, :func:`source` (or ``src``),
+    the module."""
     head = [f"/* prps.mechanics.fastrhs extension for Python {sys.version.split()[0]}, "
             f"NumPy {np.__version__} */",
             "#define PY_SSIZE_T_CLEAN", "#include <Python.h>",
             "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION", "#include <numpy/arrayobject.h>",
             "#define PRPS_PYTHON 1"]
     mod = resources.files("prps").joinpath("csrc", "prps_rhs_module.c").read_text()
-    return ("\n".join(head) + "\n" + (source() if src is None else src)
+    return ("\n".join(head) + "\n" + (source(width) if src is None else src)
             + "\n#line 1 \"prps_rhs_module.c\"\n" + mod)
 
 
@@ -101,24 +128,28 @@ def _abi() -> tuple[str, int, int]:
     return (table.TABLE_SHA256, table.N_PARAMS, len(table.FLAGS))
 
 
-def build_library(src: str | None = None) -> Path | None:
-    """Compile the extension (the driver ``src``, default :func:`source`, and the module) into
-    the cache, once, and return its path: None when there is no C compiler; NoCompilerError
-    without Python's or NumPy's headers; CompileError (the compiler's output) when it fails."""
+def build_library(src: str | None = None, width: int | None = None) -> Path | None:
+    """Compile the extension (the driver ``src``, default :func:`source` for vectors of
+    ``width`` doubles, default :data:`VECTOR_WIDTH`, and the module) into the cache, once, and
+    return its path: None when there is no C compiler; NoCompilerError without Python's or
+    NumPy's headers; CompileError (the compiler's output) when it fails."""
     inc = _python_includes()
     if inc is None:
         raise NoCompilerError("prps.mechanics.fastrhs: Python's or NumPy's headers are missing; "
                               "use Model.rhs")
-    return kinematics.compile_cached(extension_source(src), "prps_rhs_ext", _FLAGS + inc)
+    width = VECTOR_WIDTH if width is None else width
+    return kinematics.compile_cached(extension_source(src, width), "prps_rhs_ext",
+                                     _FLAGS + _ISA[width] + inc)
 
 
-def _load_ext():
-    """The extension module ``_prps_rhs`` (compiled once). Raises NoCompilerError (no compiler,
-    or no Python or NumPy headers) or CompileError."""
-    global _ext
-    if _ext is not None:
-        return _ext
-    path = build_library()
+def _load_ext(width: int | None = None):
+    """The extension module ``_prps_rhs`` for vectors of ``width`` doubles (default
+    :data:`VECTOR_WIDTH`; compiled once). Raises NoCompilerError (no compiler, or no Python or
+    NumPy headers) or CompileError."""
+    width = VECTOR_WIDTH if width is None else width
+    if width in _exts:
+        return _exts[width]
+    path = build_library(width=width)
     if path is None:
         raise NoCompilerError("prps.mechanics.fastrhs: no C compiler found (set CC); use Model.rhs")
     loader = importlib.machinery.ExtensionFileLoader("_prps_rhs", str(path))
@@ -127,7 +158,7 @@ def _load_ext():
     loader.exec_module(mod)
     if mod.abi() != _abi():
         raise RuntimeError(f"{path}: parameter table differs from prps_generated (stale library?)")
-    _ext = mod
+    _exts[width] = mod
     return mod
 
 
@@ -156,6 +187,8 @@ class FastRhs:
     singular : "raise" (default, as ``Model.rhs``): a singular state raises
         :class:`numpy.linalg.LinAlgError`; "nan": its row of the result is NaN and the others
         are returned (for batches of independent trajectories, ``integrate.rk4_many``).
+    width : states per vector of the batch path, 2, 4 or 8 (default :data:`VECTOR_WIDTH`, the
+        CPU's widest; the results are the same bit for bit whatever the width).
 
     Raises
     ------
@@ -169,22 +202,25 @@ class FastRhs:
     A state whose Eq. 3 is exactly singular makes the call raise
     :class:`numpy.linalg.LinAlgError`, as ``Model.rhs`` does (or gives NaN, see ``singular``);
     ``last_status`` then holds the per-state codes (0 ok, 1 mass matrix). Non-finite states give
-    NaN, not errors. Complex states (complex-step derivatives) take the model's NumPy path.
+    NaN, not errors. Complex states raise TypeError, as ``Model.rhs``.
     """
 
-    def __init__(self, model, threads: int | None = None, singular: str = "raise") -> None:
+    def __init__(self, model, threads: int | None = None, singular: str = "raise",
+                 width: int | None = None) -> None:
         if singular not in ("raise", "nan"):
             raise ValueError(f"singular must be 'raise' or 'nan', got {singular!r}")
+        if width is not None and width not in _ISA:
+            raise ValueError(f"width must be one of {sorted(_ISA)}, got {width!r}")
         self._raise_singular = singular == "raise"
         self._model = weakref.ref(model)
-        self._kind = _load_ext().Rhs
+        self._kind = _load_ext(width).Rhs
         P, F = parameters.pack(model)
         F = np.ascontiguousarray(F.astype(np.dtype("l")))  # C long, the flags' type in C
         self._arrays = (np.ascontiguousarray(P), F, parameters.atmosphere_table(model),
                         parameters.wind_table(model))
         self._threads = _default_threads() if threads is None else max(1, int(threads))
-        self.last_status = np.zeros(0, dtype=np.intc)
         self._bound: dict = {}
+        self._last = None  # the compiled callable of the last call
         self.bound(model.initial_mode())  # compile and check now, not at the first step
 
     @property
@@ -205,29 +241,28 @@ class FastRhs:
             model = self._model()
             args = mode_args(model, mode)
             f = self._kind(*self._arrays, self._threads,
-                           lambda t, x, mode=mode: self._convert(t, x, mode), self._failed, *args)
+                           _raise_singular if self._raise_singular else None, *args)
             self._bound[mode] = f
         return f
+
+    @property
+    def last_status(self) -> np.ndarray:
+        """The per-state codes (0 ok, 1 singular mass matrix) of the last call through this
+        object that met a singular state (empty before)."""
+        st = None if self._last is None else self._last.last_status
+        return np.zeros(0, dtype=np.intc) if st is None else st
 
     def __call__(self, t: float, x, mode=None) -> np.ndarray:
         """dx/dt = [q_dot, u_dot] at time t (one value for the batch), shaped like x."""
         model = self._model()
-        return self.bound(model.initial_mode() if mode is None else mode)(t, x)
+        self._last = self.bound(model.initial_mode() if mode is None else mode)
+        return self._last(t, x)
 
-    def _convert(self, t, x, mode) -> np.ndarray:
-        """What the compiled call does not take itself: other dtypes, views, lists, complex."""
-        if np.iscomplexobj(x):
-            return self._model()._rhs_numpy(t, x, mode)
-        x = np.ascontiguousarray(x, dtype=float)
-        if x.ndim == 0 or x.shape[-1] != N_X:
-            raise ValueError(f"x must have shape (..., {N_X}), got {x.shape}")
-        return self.bound(mode)(t, x)
 
-    def _failed(self, status: np.ndarray) -> None:
-        self.last_status = status
-        if not self._raise_singular:
-            return
-        raise np.linalg.LinAlgError(singular_text(status))
+def _raise_singular(status: np.ndarray) -> None:
+    """The compiled callable's ``failed``: a singular state raises (a plain function, so that
+    the callable holds no reference back to its FastRhs)."""
+    raise np.linalg.LinAlgError(singular_text(status))
 
 
 def singular_text(status: np.ndarray) -> str:

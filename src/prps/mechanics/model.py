@@ -164,6 +164,15 @@ class Loads:
     extraction: np.ndarray  # (..., 3) extraction chute's force on the pack, in N
 
 
+
+def _real(x) -> np.ndarray:
+    """States as a float array; complex ones refused: the atmosphere and wind lookups are real,
+    so a complex step would lose its imaginary part there (use finite differences)."""
+    if np.iscomplexobj(x):
+        raise TypeError("prps.Model: complex states are not supported (the atmosphere and wind "
+                        "lookups are real); use finite differences")
+    return np.asarray(x, dtype=float)
+
 class Model:
     """The 12-DoF parachute-riser-payload model of a case.
 
@@ -275,7 +284,7 @@ class Model:
         In the deployment representation B3's lengths are measured from the pack (J2 there):
         L_cm = L_cm(confluence) - s, with s the pack's distance from the confluence point."""
         mode = self.initial_mode() if mode is None else mode
-        x = np.asarray(x, dtype=float)
+        x = _real(x)
         size = self.size_jet(t, mode)
         raw = getattr(_K, f"mass_{self._rep(mode)}")(x, self.density_jet(x), size, self.P)
         return self._mass_state(raw, size)
@@ -319,7 +328,7 @@ class Model:
     # ----- Eq. 3 ---------------------------------------------------------------------------
     def _evaluate(self, t: float, x: np.ndarray, mode: Mode
                   ) -> tuple[kinematics.Kinematics, MassState, Loads, KaneTerms]:
-        x = np.asarray(x, dtype=float)
+        x = _real(x)
         ms = self.mass_state(t, x, mode)
         o = kinematics.packed(mode.charts, x[..., :N_DOF], x[..., N_DOF:], ms.p)
         kin = kinematics.unpack(o)
@@ -340,13 +349,13 @@ class Model:
         mode = self.initial_mode() if mode is None else mode
         if self._fast is not None and not np.iscomplexobj(x):
             return self._fast(t, x, mode)
-        return self._rhs_numpy(t, x, mode)
+        return self._rhs_numpy(t, x, mode)  # complex x: its clear TypeError
 
     def _rhs_numpy(self, t: float, x: np.ndarray, mode: Mode) -> np.ndarray:
         """The NumPy path: the generated kernels, Eq. 3 assembled by the generated products and
         solved by LU (numpy.linalg.solve)."""
-        x = np.asarray(x)
-        if x.ndim == 1 and not np.iscomplexobj(x):
+        x = _real(x)
+        if x.ndim == 1:
             return self._rhs_scalar(t, x, mode)
         kin, ms, loads, terms = self._evaluate(t, x, mode)
         o = kinematics.packed(mode.charts, x[..., :N_DOF], x[..., N_DOF:], ms.p)
@@ -417,7 +426,7 @@ class Model:
     def kinematics(self, t: float, x: np.ndarray, mode: Mode | None = None) -> kinematics.Kinematics:
         """All kernel outputs at (t, x) (DCMs, points, velocities, partials)."""
         mode = self.initial_mode() if mode is None else mode
-        x = np.asarray(x, dtype=float)
+        x = _real(x)
         ms = self.mass_state(t, x, mode)
         return self._kinematics[mode.charts](x[..., :N_DOF], x[..., N_DOF:], ms.p)
 
