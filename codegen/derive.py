@@ -62,11 +62,18 @@ def skew(w: sp.Matrix) -> sp.Matrix:
 
 def gamma_matrix(sequence: str, angles: list[sp.Symbol]) -> sp.Matrix:
     """Gamma with omega(child/parent) in child = Gamma * angle rates, from [w x] = -C_dot C^T (Eq. 6)."""
-    c = sequence_dcm(sequence, angles)
+    return sp.Matrix(_gamma(sequence, tuple(angles)))  # a copy: the callers' to change
+
+
+@cache
+def _gamma(sequence: str, angles: tuple[sp.Symbol, ...]) -> sp.ImmutableMatrix:
+    """gamma_matrix, derived once per sequence and angles (every chart combination asks again,
+    and trigsimp is most of the generation's time)."""
+    c = sequence_dcm(sequence, list(angles))
     rates = sp.symbols(f"_rate0:{len(angles)}", real=True)
     c_dot = sum((c.diff(a) * r for a, r in zip(angles, rates, strict=True)), sp.zeros(3, 3))
     w = vee(-c_dot * c.T).applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
-    return w.jacobian(rates).applyfunc(sp.trigsimp)
+    return sp.ImmutableMatrix(w.jacobian(rates).applyfunc(sp.trigsimp))
 
 
 @dataclass(frozen=True)

@@ -442,8 +442,9 @@ def test_every_vector_width_gives_the_same_bits():
     model = _model(END_TO_END, {})
     widths = [w for w in (2, 4, 8) if w <= fastrhs.VECTOR_WIDTH]
     for t, mode in (PHASES[0], PHASES[5]):
-        xs = random_states(model, 37, 31, mode)  # 37: the last vector part full at every width
-        ref = np.array([fastrhs.FastRhs(model, threads=1, width=2)(t, x, mode) for x in xs])
+        xs = random_states(model, 37, 31, mode)  # 37: the last vector only part full, any width
+        one = fastrhs.FastRhs(model, threads=1, width=2)
+        ref = np.array([one(t, x, mode) for x in xs])
         for w in widths:
             np.testing.assert_array_equal(fastrhs.FastRhs(model, threads=1, width=w)(t, xs, mode),
                                           ref)

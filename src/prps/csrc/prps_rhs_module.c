@@ -93,7 +93,7 @@ static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
     double t = PyFloat_AsDouble(tobj);
     if (t == -1.0 && PyErr_Occurred()) return NULL;
     /* x as it is if float64 in C order (the integrators' states), else a converted copy (lists,
-       views, float32); complex is refused (Model.rhs takes it on NumPy) */
+       views, float32); complex is refused, as by Model.rhs */
     PyArrayObject *x = (PyArrayObject *)xobj;
     if (PyArray_CheckExact(xobj) && PyArray_TYPE(x) == NPY_DOUBLE && PyArray_ISCARRAY_RO(x) &&
         PyArray_NDIM(x) >= 1)

@@ -80,11 +80,10 @@ class NoCompilerError(RuntimeError):
     """No C compiler was found (set CC): use ``Model.rhs`` (NumPy) instead."""
 
 
-def source(width: int | None = None) -> str:
+def source(width: int = VECTOR_WIDTH) -> str:
     """The driver's translation unit (without the extension module): the vector type of
     ``width`` doubles (default :data:`VECTOR_WIDTH`), the state's and the kernel output's layout,
     the generated files, ``prps_rhs.c``."""
-    width = VECTOR_WIDTH if width is None else width
     prelude = ["/* prps.mechanics.fastrhs: the vector type of the lanes (GCC and Clang), PRPS_W states "
                "per vector */", f"#define PRPS_W {width}",
                "typedef double prps_vd __attribute__((vector_size(8 * PRPS_W)));",
@@ -111,7 +110,7 @@ def _python_includes() -> list[str] | None:
     return ["-I" + py, "-I" + np.get_include()]
 
 
-def extension_source(src: str | None = None, width: int | None = None) -> str:
+def extension_source(src: str | None = None, width: int = VECTOR_WIDTH) -> str:
     """The extension's translation unit: Python.h and NumPy first, :func:`source` (or ``src``),
     the module."""
     head = [f"/* prps.mechanics.fastrhs extension for Python {sys.version.split()[0]}, "
@@ -128,7 +127,7 @@ def _abi() -> tuple[str, int, int]:
     return (table.TABLE_SHA256, table.N_PARAMS, len(table.FLAGS))
 
 
-def build_library(src: str | None = None, width: int | None = None) -> Path | None:
+def build_library(src: str | None = None, width: int = VECTOR_WIDTH) -> Path | None:
     """Compile the extension (the driver ``src``, default :func:`source` for vectors of
     ``width`` doubles, default :data:`VECTOR_WIDTH`, and the module) into the cache, once, and
     return its path: None when there is no C compiler; NoCompilerError without Python's or
@@ -137,16 +136,14 @@ def build_library(src: str | None = None, width: int | None = None) -> Path | No
     if inc is None:
         raise NoCompilerError("prps.mechanics.fastrhs: Python's or NumPy's headers are missing; "
                               "use Model.rhs")
-    width = VECTOR_WIDTH if width is None else width
     return kinematics.compile_cached(extension_source(src, width), "prps_rhs_ext",
                                      _FLAGS + _ISA[width] + inc)
 
 
-def _load_ext(width: int | None = None):
+def _load_ext(width: int = VECTOR_WIDTH):
     """The extension module ``_prps_rhs`` for vectors of ``width`` doubles (default
     :data:`VECTOR_WIDTH`; compiled once). Raises NoCompilerError (no compiler, or no Python or
     NumPy headers) or CompileError."""
-    width = VECTOR_WIDTH if width is None else width
     if width in _exts:
         return _exts[width]
     path = build_library(width=width)
@@ -213,7 +210,7 @@ class FastRhs:
             raise ValueError(f"width must be one of {sorted(_ISA)}, got {width!r}")
         self._raise_singular = singular == "raise"
         self._model = weakref.ref(model)
-        self._kind = _load_ext(width).Rhs
+        self._kind = _load_ext(VECTOR_WIDTH if width is None else width).Rhs
         P, F = parameters.pack(model)
         F = np.ascontiguousarray(F.astype(np.dtype("l")))  # C long, the flags' type in C
         self._arrays = (np.ascontiguousarray(P), F, parameters.atmosphere_table(model),

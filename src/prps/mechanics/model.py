@@ -164,7 +164,6 @@ class Loads:
     extraction: np.ndarray  # (..., 3) extraction chute's force on the pack, in N
 
 
-
 def _real(x) -> np.ndarray:
     """States as a float array; complex ones refused: the atmosphere and wind lookups are real,
     so a complex step would lose its imaginary part there (use finite differences)."""
@@ -172,6 +171,7 @@ def _real(x) -> np.ndarray:
         raise TypeError("prps.Model: complex states are not supported (the atmosphere and wind "
                         "lookups are real); use finite differences")
     return np.asarray(x, dtype=float)
+
 
 class Model:
     """The 12-DoF parachute-riser-payload model of a case.
