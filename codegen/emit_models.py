@@ -15,7 +15,7 @@ from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from codegen.kernels import Kernel
-from codegen.params import FLAGS, TABLE
+from codegen.params import ATM_KINDS, FLAGS, TABLE
 
 _expand_pow = create_expand_pow_optimization(4)
 
@@ -168,11 +168,12 @@ class ModelCEmitter:
 
 
 def table_hash() -> str:
-    """sha256 of the parameter table's layout (names, sizes, flags), as both sides check it."""
+    """sha256 of the parameter table's layout (names, sizes, flags, atmosphere kinds), as both
+    sides check it."""
     h = hashlib.sha256()
     for p in TABLE:
         h.update(f"{p.name}:{p.size};".encode())
-    h.update(("|" + ",".join(FLAGS)).encode())
+    h.update(("|" + ",".join(FLAGS) + "|" + ",".join(ATM_KINDS)).encode())
     return h.hexdigest()
 
 
@@ -188,6 +189,7 @@ def params_python(header: str) -> str:
     lines += ["PARAMS = {"] + rows + ["}"]
     lines.append(f"N_PARAMS = {off}")
     lines.append(f"FLAGS = {FLAGS!r}")
+    lines.append(f"ATM_KINDS = {ATM_KINDS!r}")
     lines.append("#: name -> (section, key, size, unit, default, check, doc) of the table's case inputs")
     lines.append("CASE_INPUTS = {")
     for p in TABLE:
@@ -212,5 +214,8 @@ def params_c(header: str) -> str:
     for k, f in enumerate(FLAGS):
         lines.append(f"    PRPS_F_{f.upper()} = {k},")
     lines.append(f"    PRPS_N_FLAGS = {len(FLAGS)}")
-    lines += ["};", "#endif", ""]
+    lines.append("};")
+    lines.append("enum { " + ", ".join(f"PRPS_ATM_{k.upper()} = {i}" for i, k in enumerate(ATM_KINDS))
+                 + " };")
+    lines += ["#endif", ""]
     return "\n".join(lines)

@@ -114,3 +114,6 @@ TABLE: tuple[Param, ...] = (
 
 #: integer flags of the runtime (C: enum PRPS_F_<NAME>), beside the doubles
 FLAGS: tuple[str, ...] = ("mass_model", "rho_varies", "atm_kind", "atm_n", "wind_n")
+#: the values of the flag atm_kind (C: PRPS_ATM_<KIND>); atm_n and wind_n count the lookups'
+#: cells (prps.mechanics.parameters)
+ATM_KINDS: tuple[str, ...] = ("constant", "grid", "table")

@@ -383,6 +383,37 @@ def test_library_is_cached():
     assert a.parent == kinematics._cache_dir()
 
 
+def test_a_library_of_another_parameter_table_is_refused(monkeypatch):
+    """The extension reports the table it was compiled with (ABI: its sha256, doubles, flags);
+    one that differs from prps_generated's is refused at load, not read with the wrong offsets."""
+    assert fastrhs._load_ext().ABI == fastrhs._abi()
+    monkeypatch.setattr(fastrhs, "_exts", {})
+    sha, n_params, n_flags = fastrhs._abi()
+    monkeypatch.setattr(fastrhs, "_abi", lambda: (sha, n_params + 1, n_flags))
+    with pytest.raises(RuntimeError, match="parameter table differs"):
+        fastrhs._load_ext()
+
+
+def test_rhs_is_built_whole():
+    """The compiled callable is made complete by its constructor (there is no half-built one to
+    call), and refuses wrong arrays and modes with the argument's name."""
+    model = _model(END_TO_END, {})
+    fast = fastrhs.FastRhs(model)
+    Rhs, arrays = type(fast.bound(PHASES[4][1])), fast._arrays
+    args = fastrhs.mode_args(model, PHASES[4][1])
+    with pytest.raises(TypeError):
+        Rhs()
+    with pytest.raises(TypeError, match="P must be a C-contiguous float64 array"):
+        Rhs(arrays[0][:-1], *arrays[1:], 1, None, *args)
+    with pytest.raises(ValueError, match="no such mode"):
+        Rhs(*arrays, 1, None, 99, *args[1:])
+    with pytest.raises(TypeError, match="failed must be callable"):
+        Rhs(*arrays, 1, 3, *args)
+    f = Rhs(*arrays, 1, None, *args)
+    np.testing.assert_array_equal(f(t=9.0, x=random_states(model, 3, 2)),
+                                  fast(9.0, random_states(model, 3, 2), PHASES[4][1]))
+
+
 # ----- timings (python tests/test_fastrhs.py) --------------------------------------------------
 def _median(fn, reps):
     ts = []

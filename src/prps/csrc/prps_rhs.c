@@ -17,8 +17,6 @@
 #define NDIAG (PRPS_LOADS_FLIGHT_AERO_PAR - PRPS_LOADS_FLIGHT_TENSION + 1)
 #define MS(name) PRPS_MASS_FLIGHT_##name
 
-enum { ATM_CONSTANT = 0, ATM_GRID = 1, ATM_TABLE = 2 };
-
 /* One model in one mode (prps/mechanics/mode.py): its packed table and lookup tables, its
    kernels' codes (REPS, KINDS of codegen/kernels.py), its chart combination, its line stretch. */
 typedef struct {
@@ -29,104 +27,56 @@ typedef struct {
     double t_stretch; /* inf before line stretch */
 } prps_ctx;
 
-/* ---- atmosphere (prps/models/atmosphere.py's scalar paths) ------------------------------------ */
-static void grid_cubic(const double *cells, long n, double u, double *F, double *dF)
+/* ---- the lookups: piecewise polynomials (prps.mechanics.parameters packs the tables) --------- */
+/* The cell of u in n cells of 5 doubles (its origin u_i, then c0..c3 of c0 + t (c1 + t (c2 +
+   t c3)), t = u - u_i; a wind cell holds east c0 + t c1 and north c2 + t c3): the last whose
+   origin is <= u (bisect_right - 1), the first below them all; NaN gives the last (t NaN). */
+static const double *cell(const double *cells, long n, double u)
 {
-    if (u >= 0.0) {
-        if (u < (double)n) {
-            long i = (long)u;
-            double t = u - (double)i;
-            const double *c = cells + 4 * i;
-            *F = c[0] + t * (c[1] + t * (c[2] + t * c[3]));
-            *dF = c[1] + t * (2.0 * c[2] + 3.0 * t * c[3]);
-            return;
-        }
-        const double *c = cells + 4 * (n - 1);
-        double s = c[1] + 2.0 * c[2] + 3.0 * c[3];
-        *F = c[0] + c[1] + c[2] + c[3] + s * (u - (double)n);
-        *dF = s;
-        return;
-    }
-    *F = cells[0] + cells[1] * u; /* u < 0, or NaN (then F is NaN) */
-    *dF = cells[1];
-}
-
-static long table_index(const double *hl, long rows, double h) /* bisect_right - 1, clamped */
-{
-    long lo = 0, hi = rows;
+    long lo = 0, hi = n;
     while (lo < hi) {
         long mid = (lo + hi) / 2;
-        if (h < hl[mid]) hi = mid; else lo = mid + 1;
+        if (u < cells[5 * mid]) hi = mid; else lo = mid + 1;
     }
-    long i = lo - 1;
-    if (i < 0) return 0;
-    return i > rows - 2 ? rows - 2 : i;
+    return cells + 5 * (lo > 0 ? lo - 1 : 0);
 }
 
-/* density and its first and second derivatives in altitude (d1, d2 may be NULL) */
+/* Density and its first and second derivatives d1, d2 in altitude h: ln rho is a cubic per cell
+   in u, the grid's geopotential position (its cells uniform, found in O(1); one linear cell
+   below and one above continue it), or in a CSV table's altitude (log-linear segments). */
 static double density(const prps_ctx *c, double h, double *d1, double *d2)
 {
-    const double *P = c->P;
-    long kind = c->F[PRPS_F_ATM_KIND], n = c->F[PRPS_F_ATM_N];
-    if (kind == ATM_GRID) {
-        double r = P[PRPS_P_ATM_RADIUS], inv = P[PRPS_P_ATM_INV_DH];
-        double q = r / (r + h);
-        double u = (P[PRPS_P_ATM_KR] * h / (r + h) - P[PRPS_P_ATM_H0]) * inv;
-        double F, dF, d2F = 0.0;
-        grid_cubic(c->atm, n, u, &F, &dF);
-        double rh = exp(F);
-        if (d1) {
-            if (u >= 0.0 && u < (double)n) {
-                long i = (long)u;
-                const double *cc = c->atm + 4 * i;
-                d2F = 2.0 * cc[2] + 6.0 * cc[3] * (u - (double)i);
-            }
-            double dHdh = P[PRPS_P_ATM_GRAVITY_RATIO] * q * q;
-            double Fh = dF * inv * dHdh, g = inv * dHdh;
-            double Fhh = d2F * (g * g) + dF * inv * (-2.0 * dHdh / (r + h));
-            *d1 = rh * Fh;
-            *d2 = rh * (Fh * Fh + Fhh);
-        }
-        return rh;
+    const double *P = c->P, *cc;
+    long n = c->F[PRPS_F_ATM_N];
+    double u = h, du = 1.0, d2u = 0.0; /* the cells' variable and its derivatives in h */
+    if (c->F[PRPS_F_ATM_KIND] == PRPS_ATM_CONSTANT) {
+        *d1 = *d2 = 0.0;
+        return P[PRPS_P_RHO_CONSTANT];
     }
-    if (kind == ATM_TABLE) {
-        const double *hl = c->atm, *lnrho = c->atm + n, *s = c->atm + 2 * n;
-        long i = table_index(hl, n, h);
-        double rh = exp(lnrho[i] + s[i] * (h - hl[i]));
-        if (d1) {
-            *d1 = rh * s[i];
-            *d2 = rh * s[i] * s[i];
-        }
-        return rh;
-    }
-    if (d1) *d1 = *d2 = 0.0;
-    return P[PRPS_P_RHO_CONSTANT];
+    if (c->F[PRPS_F_ATM_KIND] == PRPS_ATM_GRID) { /* u = (H - H0)/dH, H = (g_s/g0) r h/(r + h) */
+        double r = P[PRPS_P_ATM_RADIUS], q = r / (r + h);
+        u = (P[PRPS_P_ATM_KR] * h / (r + h) - P[PRPS_P_ATM_H0]) * P[PRPS_P_ATM_INV_DH];
+        du = P[PRPS_P_ATM_INV_DH] * (P[PRPS_P_ATM_GRAVITY_RATIO] * q * q); /* dH/dh = g/g0 */
+        d2u = -2.0 * du / (r + h);
+        cc = c->atm + 5 * (u < 0.0 ? 0 : u < (double)(n - 2) ? (long)u + 1 : n - 1);
+    } else
+        cc = cell(c->atm, n, h);
+    double t = u - cc[0], rho = exp(cc[1] + t * (cc[2] + t * (cc[3] + t * cc[4])));
+    double Ft = cc[2] + t * (2.0 * cc[3] + 3.0 * t * cc[4]), Fh = Ft * du; /* (ln rho)' = F_t u' */
+    *d1 = rho * Fh; /* rho' = rho (ln rho)', rho'' = rho ((ln rho)'^2 + F_tt u'^2 + F_t u'') */
+    *d2 = rho * (Fh * Fh + (2.0 * cc[3] + 6.0 * cc[4] * t) * (du * du) + Ft * d2u);
+    return rho;
 }
 
-/* ---- wind (prps/models/wind.py: numpy.interp of east and north, then into N) ------------------ */
-static double interp(double x, const double *xp, const double *fp, long n, long j)
-{
-    if (x != x) return x;
-    if (x < xp[0]) return fp[0];
-    if (x >= xp[n - 1]) return fp[n - 1];
-    if (xp[j] == x) return fp[j];
-    double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
-    double r = slope * (x - xp[j]) + fp[j];
-    if (r != r) {
-        r = slope * (x - xp[j + 1]) + fp[j + 1];
-        if (r != r && fp[j] == fp[j + 1]) r = fp[j];
-    }
-    return r;
-}
-
+/* the wind in N at h (prps/models/wind.py: numpy.interp of east and north, held beyond the
+   levels, then turned by psi_L) */
 static void wind(const prps_ctx *c, double h, double *w)
 {
-    long n = c->F[PRPS_F_WIND_N];
     double e = 0.0, no = 0.0;
-    if (n > 0) { /* xp[j] <= h < xp[j + 1] where interp reads j */
-        long j = table_index(c->wind, n, h);
-        e = interp(h, c->wind, c->wind + n, n, j);
-        no = interp(h, c->wind, c->wind + 2 * n, n, j);
+    if (c->F[PRPS_F_WIND_N] > 0) {
+        const double *cc = cell(c->wind, c->F[PRPS_F_WIND_N], h);
+        e = cc[1] + (h - cc[0]) * cc[2];
+        no = cc[3] + (h - cc[0]) * cc[4];
     }
     double cs = c->P[PRPS_P_WIND_COS], sn = c->P[PRPS_P_WIND_SIN];
     w[0] = 0.0;
@@ -156,10 +106,10 @@ static void masses(const prps_ctx *c, const double *size, const double *x, doubl
 static void loads(const prps_ctx *c, const double *size, const double *x, const double *o,
                   const double *ms, double *br, double *dg)
 {
-    double h[3], look[11], lo[PRPS_LOADS_FLIGHT_SIZE];
+    double h[3], look[11], lo[PRPS_LOADS_FLIGHT_SIZE], d[2]; /* d: the unused derivatives */
     prps_where_by_kind[c->kind](o, ms, c->P, h);
-    look[0] = density(c, h[0], NULL, NULL);
-    look[1] = density(c, h[1], NULL, NULL);
+    look[0] = density(c, h[0], d, d + 1);
+    look[1] = density(c, h[1], d, d + 1);
     for (int k = 0; k < 3; ++k) wind(c, h[k], look + 2 + 3 * k);
     prps_loads_by_kind[c->kind](o, ms, x, size, look, c->P, lo);
     prps_bracket(ms + MS(INERTIA), ms + MS(INERTIA_RATE), ms + MS(MASS), ms + MS(MASS_RATE),
@@ -182,13 +132,19 @@ static int eval_one(const prps_ctx *c, const double *size, const double *x, doub
     return prps_ldl_solve(A, dx + NQ);
 }
 
-/* nl <= PRPS_W states at once, the kinematics, Eq. 3's products and solve on vectors: lane l in
-   context c[l * cs] with the size size + l * ss (cs = ss = 0: one for all), all in c[0]'s chart
-   (the lanes from nl repeat lane 0). Each lane's numbers are eval_one's bit for bit: the vector
-   kernels do the scalar ones' operations (tests/test_fastrhs.py). */
-static void eval_block(const prps_ctx *const *c, long cs, const double *size, long ss, long nl,
-                       const double *x, double *dx, double *dg, int *status)
+/* nl <= PRPS_W states, lane l in context c[l * cs] with the size size + l * ss (cs = ss = 0: one
+   for all). Where they share a chart, the kinematics, Eq. 3's products and solve run on vectors
+   (the lanes from nl repeat lane 0), each lane's numbers eval_one's bit for bit: the vector
+   kernels do the scalar ones' operations (tests/test_fastrhs.py). Else one by one. */
+static void lanes_block(const prps_ctx *const *c, long cs, const double *size, long ss, long nl,
+                        const double *x, double *dx, double *dg, int *status)
 {
+    int one_chart = nl > 1;
+    for (long l = 1; l < nl; ++l) one_chart &= c[l * cs]->chart == c[0]->chart;
+    for (long l = 0; !one_chart && l < nl; ++l)
+        status[l] = eval_one(c[l * cs], size + l * ss, x + l * NX, dx + l * NX,
+                             dg ? dg + l * NDIAG : NULL);
+    if (!one_chart) return;
     double ms[PRPS_W][NMS], o[PRPS_KIN_NOUT], br[18];
     PRPS_VD qv[NQ], uv[NQ], pv[PRPS_KIN_NP], ov[PRPS_KIN_NOUT], Iv[27], mv[3], Av[NQ * NQ];
     PRPS_VD mom[9], frc[9], bv[NQ];
@@ -209,9 +165,8 @@ static void eval_block(const prps_ctx *const *c, long cs, const double *size, lo
             for (int i = PRPS_OFF_ALPHA_R; i < PRPS_OFF_V_P; ++i) o[i] = ov[i][l];
             for (int i = PRPS_OFF_A_R; i < PRPS_OFF_QDOT; ++i) o[i] = ov[i][l];
             loads(c[l * cs], size + l * ss, x + l * NX, o, ms[l], br, dg ? dg + l * NDIAG : NULL);
-        } else {
+        } else
             memset(br, 0, sizeof br); /* the lanes past nl: zero loads */
-        }
         for (int i = 0; i < 9; ++i) mom[i][l] = br[i], frc[i][l] = br[9 + i];
     }
     prps_generalized_forces_v(ov, mom, frc, bv);
@@ -223,21 +178,6 @@ static void eval_block(const prps_ctx *const *c, long cs, const double *size, lo
     }
 }
 
-/* nl lanes as eval_block's: on vectors where they share a chart, else one by one */
-static void lanes_block(const prps_ctx *const *c, long cs, const double *size, long ss, long nl,
-                        const double *x, double *dx, double *dg, int *status)
-{
-    int one_chart = nl > 1;
-    for (long l = 1; l < nl; ++l) one_chart &= c[l * cs]->chart == c[0]->chart;
-    if (one_chart) {
-        eval_block(c, cs, size, ss, nl, x, dx, dg, status);
-        return;
-    }
-    for (long l = 0; l < nl; ++l)
-        status[l] = eval_one(c[l * cs], size + l * ss, x + l * NX, dx + l * NX,
-                             dg ? dg + l * NDIAG : NULL);
-}
-
 /* ---- jobs: a batch, or a study's lanes, shared by threads --------------------------------------- */
 /* Lane i in context c[i * cs]. h NULL: k1 = f(t1, x) (one size for all when size is set); else
    m[i] RK4 steps of lane i from (t, x, k), step s from step s - 1's (t1, x1, k1) (rows of n
@@ -245,8 +185,7 @@ static void lanes_block(const prps_ctx *const *c, long cs, const double *size, l
 typedef struct {
     const prps_ctx *const *c;
     long cs;
-    const double *size;
-    const double *t, *h, *t1, *x, *k;
+    const double *size, *t, *h, *t1, *x, *k;
     double *x1, *k1, *dg;
     int *pre, *post;
     const long *m;

@@ -8,7 +8,7 @@
    raise). ``threads`` share a large batch; the GIL is released during the call.
 
    lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the list of
-   Rhs rhs (fastrhs.lanes documents the arrays).
+   Rhs rhs (fastrhs.lanes documents the arrays). ABI: the parameter table it was compiled with.
 */
 #include <structmember.h>
 
@@ -25,49 +25,42 @@ typedef struct {
 static void *data_of(PyObject *a, int typenum, npy_intp n, int write, const char *what)
 {
     PyArrayObject *x = (PyArrayObject *)a;
-    if (!PyArray_Check(a) || PyArray_TYPE(x) != typenum || !PyArray_ISCARRAY_RO(x) ||
-        (n >= 0 && PyArray_SIZE(x) != n) || (write && !PyArray_ISWRITEABLE(x))) {
-        PyErr_Format(PyExc_TypeError, "prps_rhs: %s must be a C-contiguous %s array of %ld "
-                     "elements", what, typenum == NPY_DOUBLE ? "float64" : "integer", (long)n);
-        return NULL;
-    }
-    return PyArray_DATA(x);
+    if (PyArray_Check(a) && PyArray_TYPE(x) == typenum && PyArray_ISCARRAY_RO(x) &&
+        (n < 0 || PyArray_SIZE(x) == n) && (!write || PyArray_ISWRITEABLE(x)))
+        return PyArray_DATA(x);
+    PyErr_Format(PyExc_TypeError, "prps_rhs: %s must be a C-contiguous %s array of %ld elements",
+                 what, typenum == NPY_DOUBLE ? "float64" : "integer", (long)n);
+    return NULL;
 }
 
-static int Rhs_init(RhsObject *self, PyObject *args, PyObject *kw)
+/* Rhs(P, F, atm, wind, threads, failed, kind, rep, chart, t_stretch): built whole, or not at all */
+static PyObject *Rhs_new(PyTypeObject *type, PyObject *args, PyObject *kw)
 {
+    static char *kwlist[] = {"P", "F", "atm", "wind", "threads", "failed", "kind", "rep", "chart",
+                             "t_stretch", NULL};
     PyObject *P, *F, *atm, *wind, *failed;
     prps_ctx c;
     int threads;
-    if (kw && PyDict_Size(kw)) {
-        PyErr_SetString(PyExc_TypeError, "Rhs takes positional arguments only");
-        return -1;
-    }
-    if (!PyArg_ParseTuple(args, "OOOOiOiiid:Rhs", &P, &F, &atm, &wind, &threads, &failed, &c.kind,
-                          &c.rep, &c.chart, &c.t_stretch))
-        return -1;
-    if (!(c.P = data_of(P, NPY_DOUBLE, PRPS_N_PARAMS, 0, "P")) ||
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOiOiiid:Rhs", kwlist, &P, &F, &atm, &wind,
+                                     &threads, &failed, &c.kind, &c.rep, &c.chart, &c.t_stretch) ||
+        !(c.P = data_of(P, NPY_DOUBLE, PRPS_N_PARAMS, 0, "P")) ||
         !(c.F = data_of(F, NPY_LONG, PRPS_N_FLAGS, 0, "F")) ||
         !(c.atm = data_of(atm, NPY_DOUBLE, -1, 0, "atm")) ||
         !(c.wind = data_of(wind, NPY_DOUBLE, -1, 0, "wind")))
-        return -1;
+        return NULL;
     if (c.chart < 0 || c.chart >= PRPS_N_CHART_COMBINATIONS || c.kind < 0 ||
         c.kind >= (int)(sizeof prps_loads_by_kind / sizeof *prps_loads_by_kind) || c.rep < 0 ||
-        c.rep >= (int)(sizeof prps_mass_by_rep / sizeof *prps_mass_by_rep)) {
-        PyErr_SetString(PyExc_ValueError, "Rhs: no such mode");
-        return -1;
-    }
-    if (failed != Py_None && !PyCallable_Check(failed)) {
-        PyErr_SetString(PyExc_TypeError, "Rhs: failed must be callable or None");
-        return -1;
-    }
-    PyObject *arrays = PyTuple_Pack(4, P, F, atm, wind);
-    if (!arrays) return -1;
-    Py_XSETREF(self->arrays, arrays);
-    Py_XSETREF(self->failed, Py_NewRef(failed));
+        c.rep >= (int)(sizeof prps_mass_by_rep / sizeof *prps_mass_by_rep))
+        return PyErr_Format(PyExc_ValueError, "Rhs: no such mode");
+    if (failed != Py_None && !PyCallable_Check(failed))
+        return PyErr_Format(PyExc_TypeError, "Rhs: failed must be callable or None");
+    RhsObject *self = (RhsObject *)type->tp_alloc(type, 0);
+    if (self && !(self->arrays = PyTuple_Pack(4, P, F, atm, wind))) Py_CLEAR(self);
+    if (!self) return NULL;
+    self->failed = Py_NewRef(failed);
     self->ctx = c;
     self->threads = threads;
-    return 0;
+    return (PyObject *)self;
 }
 
 static void Rhs_dealloc(RhsObject *self)
@@ -80,18 +73,10 @@ static void Rhs_dealloc(RhsObject *self)
 
 static PyObject *Rhs_call(RhsObject *self, PyObject *args, PyObject *kw)
 {
-    PyObject *tobj, *xobj;
-    if (!self->arrays) {
-        PyErr_SetString(PyExc_RuntimeError, "Rhs: not initialised");
-        return NULL;
-    }
-    if (kw && PyDict_Size(kw)) {
-        PyErr_SetString(PyExc_TypeError, "Rhs(t, x) takes positional arguments only");
-        return NULL;
-    }
-    if (!PyArg_UnpackTuple(args, "Rhs", 2, 2, &tobj, &xobj)) return NULL;
-    double t = PyFloat_AsDouble(tobj);
-    if (t == -1.0 && PyErr_Occurred()) return NULL;
+    static char *kwlist[] = {"t", "x", NULL};
+    PyObject *xobj;
+    double t;
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "dO:Rhs", kwlist, &t, &xobj)) return NULL;
     /* x as it is if float64 in C order (the integrators' states), else a converted copy (lists,
        views, float32); complex is refused, as by Model.rhs */
     PyArrayObject *x = (PyArrayObject *)xobj;
@@ -142,20 +127,14 @@ static PyTypeObject RhsType = {
     .tp_flags = Py_TPFLAGS_DEFAULT,
     .tp_doc = "Rhs(P, F, atm, wind, threads, failed, kind, rep, chart, t_stretch): "
               "dx = rhs(t, x)",
-    .tp_new = PyType_GenericNew,
-    .tp_init = (initproc)Rhs_init,
+    .tp_new = Rhs_new,
     .tp_dealloc = (destructor)Rhs_dealloc,
     .tp_call = (ternaryfunc)Rhs_call,
     .tp_members = Rhs_members,
 };
 
-static PyObject *mod_abi(PyObject *self, PyObject *unused)
-{
-    return Py_BuildValue("sii", PRPS_TABLE_SHA256, PRPS_N_PARAMS, PRPS_N_FLAGS);
-}
-
 /* lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): prps_rhs_lanes on the Rhs list
-   rhs; m, t, h, k, pre None: evaluate only (k1 = f(t1, x1)); dg None: no diagnostics. */
+   rhs; h None: evaluate only (k1 = f(t1, x1); m, t, k, pre unread), dg None: no diagnostics. */
 static PyObject *mod_lanes(PyObject *self, PyObject *args)
 {
     PyObject *list, *a[11]; /* m, t, h, t1, x, k, x1, k1, dg, pre, post */
@@ -165,50 +144,36 @@ static PyObject *mod_lanes(PyObject *self, PyObject *args)
         return NULL;
     npy_intp n = PyList_GET_SIZE(list), ns = 1;
     int step = a[2] != Py_None;
-    if (step) {
-        if (!PyArray_Check(a[2]) || PyArray_NDIM((PyArrayObject *)a[2]) != 2) {
-            PyErr_SetString(PyExc_TypeError, "lanes: h must be an array of (steps, lanes)");
-            return NULL;
-        }
-        ns = PyArray_DIM((PyArrayObject *)a[2], 0);
-    }
-    /* per argument: type, elements, written, needed (0: may be None, 1: with h, 2: always) */
+    if (step && (!PyArray_Check(a[2]) || PyArray_NDIM((PyArrayObject *)a[2]) != 2))
+        return PyErr_Format(PyExc_TypeError, "lanes: h must be an array of (steps, lanes)");
+    if (step) ns = PyArray_DIM((PyArrayObject *)a[2], 0);
+    /* per argument: type, elements, written, read without h (0: not, 1: if not None, 2: yes);
+       with h every one is read */
     static const char *names[11] = {"m", "t", "h", "t1", "x", "k", "x1", "k1", "dg", "pre", "post"};
     const int type[11] = {NPY_LONG, NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE,
                           NPY_DOUBLE, NPY_DOUBLE, NPY_DOUBLE, NPY_INT, NPY_INT};
     const npy_intp size[11] = {n, n, ns * n, ns * n, n * NX, n * NX, ns * n * NX, ns * n * NX,
                                ns * n * NDIAG, ns * n, ns * n};
-    const int write[11] = {0, 0, 0, 0, 0, 0, step, 1, 1, 1, 1}, need[11] = {1, 1, 1, 2, 1, 1, 2, 2, 0, 1, 2};
-    void *d[11];
-    for (int i = 0; i < 11; ++i) {
-        d[i] = NULL;
-        if (a[i] == Py_None && (need[i] == 0 || (need[i] == 1 && !step))) continue;
-        if (!step && need[i] == 1) {
-            PyErr_Format(PyExc_TypeError, "lanes: %s must be None without h", names[i]);
+    const int write[11] = {0, 0, 0, 0, 0, 0, step, 1, 1, 1, 1};
+    const int read[11] = {0, 0, 0, 2, 0, 0, 2, 2, 1, 0, 2};
+    void *d[11] = {NULL};
+    for (int i = 0; i < 11; ++i)
+        if ((step || read[i] == 2 || (read[i] == 1 && a[i] != Py_None)) &&
+            !(d[i] = data_of(a[i], type[i], size[i], write[i], names[i])))
             return NULL;
-        }
-        if (!(d[i] = data_of(a[i], type[i], size[i], write[i], names[i]))) return NULL;
-    }
-    if (step && !d[8]) {
-        PyErr_SetString(PyExc_TypeError, "lanes: steps need dg");
-        return NULL;
-    }
     for (npy_intp i = 0; step && i < n; ++i) {
         long mi = ((const long *)d[0])[i];
-        if (mi < 0 || mi > ns) {
-            PyErr_Format(PyExc_ValueError, "lanes: m[%ld] = %ld is not in 0..%ld", (long)i, mi,
-                         (long)ns);
-            return NULL;
-        }
+        if (mi < 0 || mi > ns)
+            return PyErr_Format(PyExc_ValueError, "lanes: m[%ld] = %ld is not in 0..%ld", (long)i,
+                                mi, (long)ns);
     }
     const prps_ctx **c = (const prps_ctx **)PyMem_Malloc(sizeof(prps_ctx *) * (size_t)(n + 1));
     if (!c) return PyErr_NoMemory();
     for (npy_intp i = 0; i < n; ++i) {
         PyObject *r = PyList_GET_ITEM(list, i);
-        if (Py_TYPE(r) != &RhsType || !((RhsObject *)r)->arrays) {
+        if (Py_TYPE(r) != &RhsType) {
             PyMem_Free(c);
-            PyErr_SetString(PyExc_TypeError, "lanes: rhs must be a list of initialised Rhs");
-            return NULL;
+            return PyErr_Format(PyExc_TypeError, "lanes: rhs must be a list of Rhs");
         }
         c[i] = &((RhsObject *)r)->ctx;
     }
@@ -223,7 +188,6 @@ static PyObject *mod_lanes(PyObject *self, PyObject *args)
 static PyMethodDef mod_methods[] = {
     {"lanes", mod_lanes, METH_VARARGS,
      "lanes(rhs, m, t, h, t1, x, k, x1, k1, dg, pre, post, threads): a study's lanes"},
-    {"abi", mod_abi, METH_NOARGS, "(the parameter table's sha256, packed doubles, flags)"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef prps_module = {PyModuleDef_HEAD_INIT, "_prps_rhs",
@@ -234,6 +198,9 @@ PyMODINIT_FUNC PyInit__prps_rhs(void)
 {
     import_array();
     PyObject *m = PyModule_Create(&prps_module);
-    if (m && PyModule_AddType(m, &RhsType) < 0) Py_CLEAR(m);
+    if (m && (PyModule_AddType(m, &RhsType) < 0 || /* ABI: the table's sha256, doubles, flags */
+              PyModule_AddObject(m, "ABI", Py_BuildValue("sii", PRPS_TABLE_SHA256, PRPS_N_PARAMS,
+                                                         PRPS_N_FLAGS)) < 0))
+        Py_CLEAR(m);
     return m;
 }

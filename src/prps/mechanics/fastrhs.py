@@ -153,7 +153,7 @@ def _load_ext(width: int = VECTOR_WIDTH):
     spec = importlib.util.spec_from_file_location("_prps_rhs", str(path), loader=loader)
     mod = importlib.util.module_from_spec(spec)
     loader.exec_module(mod)
-    if mod.abi() != _abi():
+    if mod.ABI != _abi():
         raise RuntimeError(f"{path}: parameter table differs from prps_generated (stale library?)")
     _exts[width] = mod
     return mod

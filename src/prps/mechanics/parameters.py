@@ -19,7 +19,7 @@ from prps_generated import params as table
 N_POLY = table.PARAMS["pay_ca"][1]
 #: entries filled only for the atmosphere that reads them
 _ATMOSPHERE_ONLY = {"rho_constant", "atm_H0", "atm_inv_dH", "atm_radius", "atm_gravity_ratio", "atm_kr"}
-ATM_CONSTANT, ATM_GRID, ATM_TABLE = 0, 1, 2
+ATM_CONSTANT, ATM_GRID, ATM_TABLE = map(table.ATM_KINDS.index, ("constant", "grid", "table"))
 
 
 def pack(model) -> tuple[np.ndarray, np.ndarray]:
@@ -71,14 +71,14 @@ def pack(model) -> tuple[np.ndarray, np.ndarray]:
     for key in ("pay", "par"):  # the fits' cosine and sine, once per case (codegen/models.py aero)
         v[f"{key}_cos_fit"], v[f"{key}_sin_fit"] = math.cos(v[f"{key}_fit"]), math.sin(v[f"{key}_fit"])
     if isinstance(atm, GridAtmosphere):
-        kind, n_atm = ATM_GRID, atm.rho_coef.shape[0]
+        kind, n_atm = ATM_GRID, atm.rho_coef.shape[0] + 2  # its cells and two continuations
         v.update(atm_H0=atm.H0_m, atm_inv_dH=atm._inv_dH, atm_radius=atm.earth_radius_m,
                  atm_gravity_ratio=atm.gravity_ratio, atm_kr=atm._kr)
     elif isinstance(atm, ConstantAtmosphere):
         kind, n_atm = ATM_CONSTANT, 0
         v["rho_constant"] = atm.rho
     elif isinstance(atm, TableAtmosphere):
-        kind, n_atm = ATM_TABLE, atm.altitude_m.size
+        kind, n_atm = ATM_TABLE, atm.altitude_m.size - 1  # its segments
     else:
         raise NotImplementedError(f"atmosphere {type(atm).__name__} has no packed form")
     unfilled = set(table.PARAMS) - set(v) - _ATMOSPHERE_ONLY
@@ -91,25 +91,46 @@ def pack(model) -> tuple[np.ndarray, np.ndarray]:
         P[off:off + size] = np.asarray(value, dtype=float).ravel()
     flags = {"mass_model": int(p.given is not None), "rho_varies": int(model._rho_varies),
              "atm_kind": kind, "atm_n": n_atm,
-             "wind_n": 0 if wind.calm else len(wind.altitude)}
+             "wind_n": 0 if wind.calm else len(wind.altitude) + 1}  # segments and two holds
     F = np.array([flags[f] for f in table.FLAGS], dtype=np.int64)
     return P, F
 
 
+def _cells(origin, *columns) -> np.ndarray:
+    """The C lookups' cells: per row its origin u_i, then four coefficients (zeros appended)."""
+    cols = [np.asarray(c, dtype=float) for c in columns]
+    cols += [np.zeros_like(cols[0])] * (4 - len(cols))
+    return np.ascontiguousarray(np.column_stack([origin, *cols]), dtype=float).ravel()
+
+
 def atmosphere_table(model) -> np.ndarray:
-    """The atmosphere's lookup table as the C driver reads it (grid cubic coefficients of
-    ln rho, or a CSV table's altitude, ln rho and slope columns)."""
+    """The atmosphere's cells as the C driver reads them (prps_rhs.c ``density``): ln rho =
+    c0 + t (c1 + t (c2 + t c3)), t = u - u_i. A grid's cubic cells in u = (H - H0)/dH, between
+    a linear cell below (its value and slope at u = 0) and one above (at u = n), the linear
+    continuations of :mod:`prps.models.atmosphere`; a CSV table's log-linear segments in h, the
+    first and last extended."""
     atm = model.atmosphere
     if isinstance(atm, GridAtmosphere):
-        return np.ascontiguousarray(atm.rho_coef, dtype=float).ravel()
+        c = np.asarray(atm.rho_coef, dtype=float)
+        n = c.shape[0]
+        top = c[-1]
+        # F(1) and F'(1) of the last cell, in the order of atmosphere._cubic_scalar
+        above = [top[0] + top[1] + top[2] + top[3], top[1] + 2.0 * top[2] + 3.0 * top[3], 0.0, 0.0]
+        coef = np.vstack([[c[0, 0], c[0, 1], 0.0, 0.0], c, above])
+        return _cells(np.r_[0.0, np.arange(n, dtype=float), float(n)], *coef.T)
     if isinstance(atm, TableAtmosphere):
-        return np.ascontiguousarray(np.concatenate([atm.altitude_m, atm._lnrho, atm._s_rho]))
-    return np.zeros(1)
+        return _cells(atm.altitude_m[:-1], atm._lnrho[:-1], atm._s_rho)
+    return np.zeros(5)
 
 
 def wind_table(model) -> np.ndarray:
-    """The wind profile as the C driver reads it: altitudes, east, north."""
+    """The wind profile's cells as the C driver reads them (prps_rhs.c ``wind``): east c0 + t c1
+    and north c2 + t c3, t = h - h_i, with numpy.interp's slopes; one cell holding the first
+    level's values below it, one the last's above."""
     w = model.wind
     if w.calm:
-        return np.zeros(1)
-    return np.ascontiguousarray(np.concatenate([w.altitude, w.east, w.north]), dtype=float)
+        return np.zeros(5)
+    h, e, n = (np.asarray(a, dtype=float) for a in (w.altitude, w.east, w.north))
+    dh, z = np.diff(h), np.zeros(1)
+    return _cells(np.r_[h[0], h], np.r_[e[0], e], np.r_[0.0, np.diff(e) / dh, z],
+                  np.r_[n[0], n], np.r_[0.0, np.diff(n) / dh, z])
