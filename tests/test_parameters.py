@@ -4,18 +4,20 @@ The C driver (``csrc/prps_rhs.c``: ``cell``, ``density``, ``wind``) reads every 
 of five doubles, an origin u_i and four coefficients of t = u - u_i. These tests read the packed
 cells by that documented rule, written out here in NumPy, and compare with the runtime's own
 models (``prps.models.atmosphere``, ``prps.models.wind``), so that a packing error is named
-here rather than as a difference in dx (tests/test_fastrhs.py checks the C code on the same
-tables end to end).
+here rather than as a difference in dx; then the C lookups themselves, compiled with a small
+harness, against the same models (tests/test_fastrhs.py checks them again end to end, in dx).
 """
 
 from __future__ import annotations
+
+import ctypes
 
 import numpy as np
 import pytest
 from conftest import CASES
 
 import prps
-from prps.mechanics import parameters
+from prps.mechanics import fastrhs, kinematics, parameters
 from prps.models.atmosphere import isa
 
 END_TO_END = CASES / "end_to_end.toml"
@@ -55,20 +57,26 @@ def _density_of_cells(model, h):
 H = np.concatenate([np.linspace(-6000.0, 95000.0, 2001), np.arange(-1000.0, 4001.0, 250.0)])
 
 
-@pytest.mark.parametrize("kind", ["isa", "itra", "table"])
-def test_atmosphere_cells_reproduce_the_model(kind, tmp_path):
-    """Density and its two altitude derivatives from the cells equal the atmosphere's own to
-    rounding: the same formulas, associated differently (a few ulps of ln rho, times |ln rho|
-    <= 15 inside the tables and <= 40 at the ends of H: 1e-13 relative, 1e-12 for rho'' whose
-    terms nearly cancel where the lapse rate changes)."""
+def _atmosphere_overrides(kind, tmp_path):
     overrides = {"environment": {"atmosphere": kind}}
+    if kind == "constant":
+        overrides["environment"]["density"] = 1.1
     if kind == "table":
         levels = np.array([-500.0, 0.0, 700.0, 1500.0, 2200.0, 3000.0, 4000.0])
         csv = tmp_path / "atm.csv"
         csv.write_text("altitude_m,density_kg_m3\n" + "".join(
             f"{float(a)!r},{isa().density(float(a))!r}\n" for a in levels))
         overrides["environment"]["atmosphere_table"] = str(csv)
-    model = _model(overrides)
+    return overrides
+
+
+@pytest.mark.parametrize("kind", ["isa", "itra", "table"])
+def test_atmosphere_cells_reproduce_the_model(kind, tmp_path):
+    """Density and its two altitude derivatives from the cells equal the atmosphere's own to
+    rounding: the same formulas, associated differently (a few ulps of ln rho, times |ln rho|
+    <= 15 inside the tables and <= 40 at the ends of H: 1e-13 relative, 1e-12 for rho'' whose
+    terms nearly cancel where the lapse rate changes)."""
+    model = _model(_atmosphere_overrides(kind, tmp_path))
     got = _density_of_cells(model, H)
     want = model.atmosphere.density_derivatives(H)
     for g, w, tol in zip(got, want, (1e-13, 1e-13, 1e-12), strict=True):
@@ -105,3 +113,70 @@ def test_wind_cells_are_numpy_interp_bit_for_bit(levels):
 def test_calm_wind_has_no_cells():
     model = _model({"wind": {"altitude": [], "east": [], "north": []}})
     assert model.flags[list(parameters.table.FLAGS).index("wind_n")] == 0
+
+
+# ----- the C lookups themselves --------------------------------------------------------------
+HARNESS = r"""
+/* tests/test_parameters.py: the driver's lookups at n altitudes, (rho, rho', rho'', wind N) */
+void prps_test_lookups(const double *P, const long *F, const double *atm, const double *wc,
+                       long n, const double *h, double *out)
+{
+    prps_ctx c = {.P = P, .F = F, .atm = atm, .wind = wc};
+    for (long i = 0; i < n; ++i) {
+        out[6 * i] = density(&c, h[i], out + 6 * i + 1, out + 6 * i + 2);
+        wind(&c, h[i], out + 6 * i + 3);
+    }
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def c_lookups():
+    """The driver's translation unit (fastrhs.source) with the harness, compiled as the
+    extension is (its flags, two-double vectors)."""
+    flags = [f for f in fastrhs._FLAGS if f != "-O3"] + ["-O1"]  # the kernels are not called
+    path = kinematics.compile_cached(fastrhs.source(2) + HARNESS, "prps_lookup_test", flags)
+    if path is None:
+        pytest.skip("no C compiler")
+    f = ctypes.CDLL(str(path)).prps_test_lookups
+    f.restype = None
+
+    def lookups(model, h):
+        P, F = parameters.pack(model)
+        arrays = [np.ascontiguousarray(P), np.ascontiguousarray(F.astype(np.dtype("l"))),
+                  parameters.atmosphere_table(model), parameters.wind_table(model)]
+        h = np.ascontiguousarray(h, dtype=float)
+        out = np.empty((h.size, 6))
+        f(*(a.ctypes.data_as(ctypes.c_void_p) for a in arrays), ctypes.c_long(h.size),
+          h.ctypes.data_as(ctypes.c_void_p), out.ctypes.data_as(ctypes.c_void_p))
+        return out
+
+    return lookups
+
+
+@pytest.mark.parametrize("kind", ["isa", "itra", "table", "constant"])
+def test_c_density_equals_the_atmosphere_model(c_lookups, kind, tmp_path):
+    """The C density and its two derivatives against prps.models.atmosphere, to rounding (the
+    tolerances of test_atmosphere_cells_reproduce_the_model, for the same reason)."""
+    model = _model(_atmosphere_overrides(kind, tmp_path))
+    out = c_lookups(model, np.r_[H, np.nan])
+    want = model.atmosphere.density_derivatives(np.r_[H, np.nan])
+    if kind == "constant":  # Model.density_jet's convention: no gradient
+        want = (want[0], np.zeros_like(want[0]), np.zeros_like(want[0]))
+    for k, (w, tol) in enumerate(zip(want, (1e-13, 1e-13, 1e-12), strict=True)):
+        np.testing.assert_allclose(out[:-1, k], w[:-1], rtol=tol, atol=0.0)
+    assert kind == "constant" or np.all(np.isnan(out[-1, :3]))  # NaN in, NaN out
+
+
+@pytest.mark.parametrize("levels", [
+    {"altitude": [0.0, 400.0, 1200.0, 2500.0], "east": [2.0, 6.0, 9.0, 14.0],
+     "north": [-1.0, 1.5, 2.5, 1.0]},
+    {"altitude": [150.0, 151.5, 3000.0], "east": [4.0, -7.25, -0.1], "north": [-3.0, 0.3, 12.0]},
+    {"altitude": [], "east": [], "north": []},
+])
+def test_c_wind_equals_the_wind_model(c_lookups, levels):
+    """The C wind in N against prps.models.wind (numpy.interp, then turned by psi_L = 35 deg):
+    the same operations on the same numbers, so equal to the bit."""
+    model = _model({"wind": levels, "environment": {"launch_azimuth_deg": 35.0}})
+    h = np.concatenate([np.linspace(-800.0, 3500.0, 4001), levels["altitude"]])
+    np.testing.assert_array_equal(c_lookups(model, h)[:, 3:], model.wind.velocity(h))
