@@ -43,9 +43,11 @@ class Chart:
 
 
 def _sign_of(expr: sp.Expr, target: sp.Expr) -> int:
-    """+1 or -1 if ``expr`` equals +-``target`` identically, else 0."""
+    """+1 or -1 if ``expr`` equals +-``target`` identically, else 0. The entries of an Euler DCM
+    and the targets are sums of products of sines and cosines of distinct angles, so they are
+    equal identically exactly when their expanded difference is zero."""
     for s in (1, -1):
-        if sp.simplify(expr - s * target) == 0:
+        if sp.expand(expr - s * target) == 0:
             return s
     return 0
 

@@ -61,19 +61,18 @@ def skew(w: sp.Matrix) -> sp.Matrix:
 
 
 def gamma_matrix(sequence: str, angles: list[sp.Symbol]) -> sp.Matrix:
-    """Gamma with omega(child/parent) in child = Gamma * angle rates, from [w x] = -C_dot C^T (Eq. 6)."""
-    return sp.Matrix(_gamma(sequence, tuple(angles)))  # a copy: the callers' to change
-
-
-@cache
-def _gamma(sequence: str, angles: tuple[sp.Symbol, ...]) -> sp.ImmutableMatrix:
-    """gamma_matrix, derived once per sequence and angles (every chart combination asks again,
-    and trigsimp is most of the generation's time)."""
-    c = sequence_dcm(sequence, list(angles))
-    rates = sp.symbols(f"_rate0:{len(angles)}", real=True)
-    c_dot = sum((c.diff(a) * r for a, r in zip(angles, rates, strict=True)), sp.zeros(3, 3))
-    w = vee(-c_dot * c.T).applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
-    return sp.ImmutableMatrix(w.jacobian(rates).applyfunc(sp.trigsimp))
+    """Gamma with omega(child/parent) in child = Gamma * angle rates (Eq. 6): column k is the axis
+    of rotation k carried into the child frame by the rotations after it,
+    ``C_n ... C_(k+1) e_k``. That is [w x] = -C_dot C^T worked out for a product of elementary
+    rotations, term by term (tests/test_codegen.py checks the two agree for every sequence)."""
+    cols = []
+    for k, axis in enumerate(sequence):
+        e = sp.zeros(3, 1)
+        e[_AXES[axis]] = 1
+        for later, angle in zip(sequence[k + 1:], angles[k + 1:], strict=True):
+            e = frame_rotation(later, angle) * e
+        cols.append(e)
+    return sp.Matrix.hstack(*cols)
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ C99, from one CSE of each kernel; plus Eq. 3's assembly as NumPy (the C one is
 
 from __future__ import annotations
 
+import functools
 import hashlib
 
 import sympy as sp
@@ -30,7 +31,9 @@ def _reads(kernel: Kernel):
     return out
 
 
+@functools.cache
 def _cse(kernel: Kernel):
+    """The kernel's common subexpressions and outputs, once for both emitters (NumPy and C)."""
     exprs = [sp.sympify(e) for _, group in kernel.outputs for e in group]
     declared = {s for _, syms in kernel.args for s in syms}
     for e in exprs:
@@ -46,7 +49,7 @@ def _cse(kernel: Kernel):
         used |= e.free_symbols
     for e in red:
         used |= e.free_symbols
-    return tmp, red, used
+    return tuple(tmp), tuple(red), frozenset(used)
 
 
 def _doc(kernel: Kernel) -> list[str]:

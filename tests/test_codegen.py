@@ -12,7 +12,7 @@ sp = pytest.importorskip("sympy")
 
 from conftest import ROOT  # noqa: E402
 
-from codegen.derive import sequence_dcm  # noqa: E402
+from codegen.derive import gamma_matrix, sequence_dcm, vee  # noqa: E402
 
 a, b, c = sp.symbols("a b c", real=True)
 
@@ -28,6 +28,19 @@ def test_dcm_is_orthonormal(seq):
 def test_dcm_rejects_bad_sequence():
     with pytest.raises(ValueError, match="bad Euler sequence 'YQ'"):
         sequence_dcm("YQ", [a, b])
+
+
+@pytest.mark.parametrize("seq", ["YZX", "YZ", "ZY", "YXZ", "XYZ", "ZYX"])
+def test_gamma_is_the_angular_velocity_of_the_dcm(seq):
+    """Gamma (the rotated axes of codegen.derive.gamma_matrix) against its definition: for
+    C = child_C_parent, [w x] = -C_dot C^T, and Gamma = dw/d(rates) (Eq. 6; docs/derivation.md)."""
+    angles = [a, b, c][: len(seq)]
+    rates = sp.symbols(f"r0:{len(seq)}", real=True)
+    C = sequence_dcm(seq, angles)
+    C_dot = sum((C.diff(x) * r for x, r in zip(angles, rates, strict=True)), sp.zeros(3, 3))
+    S = (-C_dot * C.T).applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+    assert (S + S.T).is_zero_matrix  # skew, so that w is all of it
+    assert (vee(S).jacobian(rates) - gamma_matrix(seq, angles)).applyfunc(sp.expand).is_zero_matrix
 
 
 def test_gammas_are_the_papers_eq6(derivation):

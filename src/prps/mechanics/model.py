@@ -328,6 +328,11 @@ class Model:
     # ----- Eq. 3 ---------------------------------------------------------------------------
     def _evaluate(self, t: float, x: np.ndarray, mode: Mode
                   ) -> tuple[kinematics.Kinematics, MassState, Loads, KaneTerms]:
+        return self._evaluate_packed(t, x, mode)[1:]
+
+    def _evaluate_packed(self, t: float, x: np.ndarray, mode: Mode):
+        """:meth:`_evaluate` with the kinematics kernel's packed output first (Eq. 3's kernels
+        read it), so that it is computed once."""
         x = _real(x)
         ms = self.mass_state(t, x, mode)
         o = kinematics.packed(mode.charts, x[..., :N_DOF], x[..., N_DOF:], ms.p)
@@ -338,7 +343,7 @@ class Model:
                           mass_rate=ms.mass_rate, inertia_rate=ms.inertia_rate, omega=kin.omega,
                           v=kin.v, alpha_r=kin.alpha_r, a_r=kin.a_r,
                           F=loads.F.reshape(batch + (9,)), M=loads.M.reshape(batch + (9,)))
-        return kin, ms, loads, terms
+        return o, kin, ms, loads, terms
 
     def kane_terms(self, t: float, x: np.ndarray, mode: Mode | None = None) -> KaneTerms:
         """The parts of Eq. 3 at (t, x); x of shape (..., 24)."""
@@ -357,8 +362,7 @@ class Model:
         x = _real(x)
         if x.ndim == 1:
             return self._rhs_scalar(t, x, mode)
-        kin, ms, loads, terms = self._evaluate(t, x, mode)
-        o = kinematics.packed(mode.charts, x[..., :N_DOF], x[..., N_DOF:], ms.p)
+        o, kin, ms, loads, terms = self._evaluate_packed(t, x, mode)
         br = _K.bracket(ms.inertia.reshape(x.shape[:-1] + (27,)),
                         ms.inertia_rate.reshape(x.shape[:-1] + (27,)), ms.mass, ms.mass_rate,
                         kin.omega, kin.alpha_r, kin.v, kin.a_r, terms.M, terms.F)
